@@ -1,0 +1,70 @@
+"""The ``tscdl`` command line: thin wrappers that parse, call the API, and map InputError to exit code 2.
+
+One module per command (``synth``, ``describe``, ``run``, ``segment``); each defines ``add_parser(subparsers)``
+and ``main(args) -> int``. Registering a command is one line in ``COMMANDS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tscdl_bayes.errors import EXIT_INPUT, InputError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: command name -> module under tscdl_bayes.cli (order is the order in ``tscdl --help``)
+COMMANDS = {
+    "synth": "synth",
+    "describe": "describe",
+    "run": "run",
+    "segment": "segment",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors on one line and exit code 2 (argparse's own convention)."""
+
+    def error(self, message: str):  # noqa: D401
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}; see '{self.prog} --help'\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="tscdl",
+        description=(
+            "Unsupervised segmentation of multi-demonstration trajectories: TSC-DL (Murali, Garg, Krishnan et al., "
+            "ICRA 2016) as a point estimate and as Bayesian models in Pyro."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, module in COMMANDS.items():
+        try:
+            mod = importlib.import_module(f"tscdl_bayes.cli.{module}")
+        except ModuleNotFoundError as exc:  # a command not built yet
+            if exc.name == f"tscdl_bayes.cli.{module}":
+                continue
+            raise
+        p = mod.add_parser(sub)
+        p.set_defaults(_main=mod.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args._main(args)
+    except InputError as exc:
+        print(f"tscdl {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print(f"tscdl {args.command}: interrupted; finished work is kept (see the output folder)", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

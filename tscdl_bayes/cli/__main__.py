@@ -1,0 +1,5 @@
+import sys
+
+from tscdl_bayes.cli import main
+
+sys.exit(main())
