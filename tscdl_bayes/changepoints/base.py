@@ -1,0 +1,161 @@
+"""The contract every change-point model keeps (design.md, "Contracts worth keeping").
+
+A change-point model takes the states of all demos and returns, per demo, draws of the regime path and the per-step
+transition probability: a :class:`RegimePosterior`. A point estimate is the one-draw case, so the transition-state
+stage, pruning, intervals and reports never ask which model ran.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tscdl_bayes.states import StateSpace
+
+__all__ = ["RegimePosterior", "ChangepointModel"]
+
+
+@dataclass
+class RegimePosterior:
+    """Posterior (or point estimate) over the regime sequence of every demo.
+
+    Attributes
+    ----------
+    frames : list of (n_i,) int arrays
+        The consecutive 0-based frames of demo i that the model labels (a window model loses the edges).
+    paths : list of (S, n_i) int arrays
+        S joint draws of the regime path z_i (S = 1 for a point estimate). A change point of draw s is a position
+        j with ``paths[i][s, j] != paths[i][s, j + 1]``; its transition state is x(frames[i][j]), the last frame
+        before the regime changes (paper Section III-A).
+    p_transition : list of (n_i - 1,) float arrays
+        P(z(frames[j]) != z(frames[j + 1]) | data), in [0, 1].
+    map_path : list of (n_i,) int arrays
+        A point summary of the path (Viterbi, MAP assignment, or the point estimate itself).
+    marginals : list of (n_i, K) float arrays or None
+        p(z(frames[j]) = k | data), averaged over draws of the globals.
+    n_regimes : int
+        K, the truncation (regimes are 0..K-1; not all need be used).
+    """
+
+    frames: list[np.ndarray]
+    paths: list[np.ndarray]
+    p_transition: list[np.ndarray]
+    map_path: list[np.ndarray]
+    n_regimes: int
+    marginals: list[np.ndarray] | None = None
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.frames)
+        for name in ("paths", "p_transition", "map_path"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"RegimePosterior.{name} has {len(getattr(self, name))} demos, frames has {n}")
+        for i in range(n):
+            self.paths[i] = np.atleast_2d(np.asarray(self.paths[i], dtype=np.int64))
+            if self.paths[i].shape[1] != len(self.frames[i]):
+                raise ValueError(f"demo {i}: paths have {self.paths[i].shape[1]} steps, frames {len(self.frames[i])}")
+            p = np.clip(np.asarray(self.p_transition[i], dtype=float), 0.0, 1.0)
+            if p.shape != (max(len(self.frames[i]) - 1, 0),):
+                raise ValueError(f"demo {i}: p_transition has shape {p.shape}, expected ({len(self.frames[i]) - 1},)")
+            self.p_transition[i] = p
+        if len({p.shape[0] for p in self.paths}) > 1:
+            raise ValueError("every demo must have the same number of path draws")
+
+    @property
+    def n_draws(self) -> int:
+        return self.paths[0].shape[0] if self.paths else 0
+
+    @property
+    def n_demos(self) -> int:
+        return len(self.frames)
+
+    def change_points(self, demo: int, draw: int) -> np.ndarray:
+        """0-based frames of the transition states of ``demo`` in draw ``draw``."""
+        path = self.paths[demo][draw]
+        j = np.flatnonzero(path[:-1] != path[1:])
+        return self.frames[demo][j]
+
+    def frame_p_transition(self, demo: int, n_frames: int) -> np.ndarray:
+        """P(transition after frame t) on the demo's full frame axis (NaN where the model says nothing)."""
+        out = np.full(n_frames, np.nan)
+        f = self.frames[demo]
+        out[f[:-1]] = self.p_transition[demo]
+        return out
+
+    def frame_regimes(self, demo: int, n_frames: int) -> np.ndarray:
+        """The point-summary path on the full frame axis (-1 where the model says nothing)."""
+        out = np.full(n_frames, -1, dtype=np.int64)
+        out[self.frames[demo]] = self.map_path[demo]
+        return out
+
+    @classmethod
+    def from_point_paths(cls, frames: list[np.ndarray], paths: list[np.ndarray], n_regimes: int, **kw) -> "RegimePosterior":
+        """The one-draw case: a point-estimate path per demo; P(transition) is 0 or 1."""
+        paths = [np.asarray(p, dtype=np.int64) for p in paths]
+        return cls(
+            frames=frames,
+            paths=[p[None, :] for p in paths],
+            p_transition=[(p[:-1] != p[1:]).astype(float) for p in paths],
+            map_path=paths,
+            n_regimes=n_regimes,
+            **kw,
+        )
+
+
+class ChangepointModel:
+    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``slds.py``).
+
+    Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in
+    scikit-learn, so ``get_params``/``set_params``/``clone`` round-trip) and implement:
+
+    - ``fit(space: StateSpace) -> self``: learn the globals from the demos' states; afterwards the object holds
+      every fitted quantity as attributes ending in ``_`` (numpy arrays or torch tensors) and is picklable — no
+      reliance on Pyro's global param store after ``fit`` returns.
+    - ``posterior(space: StateSpace, n_draws: int, seed: int) -> RegimePosterior``: regime draws for these states
+      (the fitted demos or new ones, which is what ``tscdl segment`` does).
+
+    Bayesian models also implement ``global_draws(n_draws, seed) -> dict[name, (array (S, ...), dims)]`` for the
+    ArviZ export, and fill ``diagnostics_`` (ELBO traces per restart, converged flag, steps, seconds).
+    """
+
+    #: short name used in reports ("tscdl-point", "bayes-dpgmm", "slds")
+    name = "base"
+
+    def fit(self, space: StateSpace) -> "ChangepointModel":  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:  # pragma: no cover
+        raise NotImplementedError
+
+    def fit_posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        return self.fit(space).posterior(space, n_draws=n_draws, seed=seed)
+
+    # -- scikit-learn style parameters ----------------------------------------------------------------------------
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        return [p.name for p in sig.parameters.values() if p.name != "self" and p.kind in kinds]
+
+    def get_params(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> "ChangepointModel":
+        valid = set(self._param_names())
+        for key, value in params.items():
+            if key not in valid:
+                raise ValueError(f"{type(self).__name__} has no parameter {key!r}; valid: {sorted(valid)}")
+            setattr(self, key, value)
+        return self
+
+    def clone(self) -> "ChangepointModel":
+        """A new unfitted model with the same parameters."""
+        return type(self)(**copy.deepcopy(self.get_params()))
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"

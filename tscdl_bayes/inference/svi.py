@@ -1,0 +1,144 @@
+"""SVI plumbing the Bayesian models share: seeds, learning-rate schedule, convergence check, restarts, progress.
+
+``run_svi`` runs one optimisation with ClippedAdam and an exponential learning-rate decay, stops when the smoothed
+ELBO stops improving, and says so (``SVIFit.converged``; a :class:`ConvergenceWarning` otherwise). ``best_of`` runs
+several restarts (each from its own initialisation) and keeps the one with the best final ELBO, returning every
+trace for the diagnostics. Nothing here knows a model: models pass their own model, guide and initialisation.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyro
+import torch
+from pyro.infer import SVI
+from pyro.optim import ClippedAdam
+from tqdm.auto import tqdm
+
+__all__ = ["ConvergenceWarning", "SVIFit", "run_svi", "best_of", "seed_everything", "snapshot_params"]
+
+
+class ConvergenceWarning(UserWarning):
+    """An SVI fit hit its step limit before the ELBO settled."""
+
+
+def seed_everything(seed: int | None) -> None:
+    """Seed Python-level torch and Pyro together (numpy code takes its own Generator)."""
+    if seed is not None:
+        pyro.set_rng_seed(int(seed))
+
+
+def snapshot_params() -> dict[str, torch.Tensor]:
+    """A detached copy of the param store (constrained values), so a fit does not depend on global state."""
+    store = pyro.get_param_store()
+    return {name: store[name].detach().clone() for name in store.keys()}
+
+
+@dataclass
+class SVIFit:
+    """One SVI run: the loss trace (negative ELBO per step), convergence, and the fitted parameters."""
+
+    losses: list[float]
+    converged: bool
+    steps: int
+    seconds: float
+    params: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
+    seed: int | None = None
+
+    @property
+    def final_loss(self) -> float:
+        tail = self.losses[-max(1, min(20, len(self.losses))):]
+        return float(np.mean(tail)) if tail else float("inf")
+
+
+def run_svi(
+    model: Callable,
+    guide: Callable,
+    *args,
+    loss: pyro.infer.ELBO,
+    num_steps: int = 1000,
+    lr: float = 0.05,
+    lr_final: float = 0.005,
+    min_steps: int = 100,
+    window: int = 50,
+    rtol: float = 1e-4,
+    clip_norm: float = 10.0,
+    desc: str = "SVI",
+    progress: bool | None = None,
+    warn: bool = True,
+    seed: int | None = None,
+    **kwargs,
+) -> SVIFit:
+    """Optimise ``loss`` for ``guide`` against ``model``; stop early once the ELBO has settled.
+
+    The learning rate decays geometrically from ``lr`` to ``lr_final`` over ``num_steps``. Convergence: after
+    ``min_steps``, the mean loss over the last ``window`` steps improves on the previous window's by less than
+    ``rtol`` (relative, with the loss's scale). NaN losses stop the run as not converged.
+    The param store is NOT cleared here: the caller initialises it (``pyro.param(..., init)``) before calling.
+    """
+    gamma = (lr_final / lr) ** (1.0 / max(1, num_steps)) if lr_final and lr_final < lr else 1.0
+    optim = ClippedAdam({"lr": lr, "lrd": gamma, "clip_norm": clip_norm, "betas": (0.9, 0.99)})
+    svi = SVI(model, guide, optim, loss=loss)
+    losses: list[float] = []
+    converged = False
+    start = time.perf_counter()
+    bar = tqdm(total=num_steps, desc=desc, leave=False, disable=(None if progress is None else not progress))
+    try:
+        for step in range(num_steps):
+            value = float(svi.step(*args, **kwargs))
+            losses.append(value)
+            bar.update(1)
+            if not np.isfinite(value):
+                break
+            if step + 1 >= max(min_steps, 2 * window) and (step + 1) % 10 == 0:
+                recent = np.mean(losses[-window:])
+                before = np.mean(losses[-2 * window : -window])
+                scale = max(1.0, abs(recent))
+                if before - recent < rtol * scale:
+                    converged = True
+                    break
+            if (step + 1) % 50 == 0:
+                bar.set_postfix(elbo=f"{-value:.4g}")
+    finally:
+        bar.close()
+    fit = SVIFit(losses, converged, len(losses), time.perf_counter() - start, snapshot_params(), seed)
+    if warn and not converged:
+        reason = "the loss became NaN/inf" if losses and not np.isfinite(losses[-1]) else f"{num_steps} steps"
+        warnings.warn(
+            f"{desc}: the ELBO did not settle within {reason} (last loss {losses[-1] if losses else float('nan'):.4g}); "
+            "raise num_steps or check the data scale",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return fit
+
+
+def best_of(
+    fit_once: Callable[[int], SVIFit], restarts: int, seed: int | None, desc: str = "SVI"
+) -> tuple[SVIFit, list[SVIFit]]:
+    """Run ``fit_once(seed_r)`` for ``restarts`` seeds derived from ``seed``; keep the best final ELBO.
+
+    ``fit_once`` must clear the param store and initialise its own parameters. Restarts whose loss is not finite
+    are discarded unless every restart failed.
+    """
+    seeds = np.random.SeedSequence(seed).generate_state(max(1, restarts)).tolist()
+    fits = []
+    for r, s in enumerate(seeds):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)  # judged on the best restart only
+            fits.append(fit_once(int(s)))
+    finite = [f for f in fits if np.isfinite(f.final_loss)]
+    best = min(finite or fits, key=lambda f: f.final_loss)
+    if not best.converged:
+        warnings.warn(
+            f"{desc}: the best of {len(fits)} restart(s) did not converge in {best.steps} steps "
+            f"(final loss {best.final_loss:.4g}); raise num_steps or check the data scale",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return best, fits

@@ -1,0 +1,96 @@
+"""The point-estimate DP-GMM: scikit-learn's ``BayesianGaussianMixture`` with priors that let it prune.
+
+The original code used ``sklearn.mixture.DPGMM``, which no longer exists; its successor is
+``BayesianGaussianMixture(weight_concentration_prior_type="dirichlet_process")`` (a truncated stick-breaking
+variational DP mixture). With full covariance and scikit-learn's default priors (Wishart degrees of freedom = d,
+covariance prior = the data covariance) every component can shrink its covariance around a few points, so unused
+components are not pruned and a smooth trajectory is cut into many tiny pieces. Two priors fix that, both exposed:
+
+- ``dof_prior``: the Wishart degrees of freedom; a larger value (default ``d + dof_extra``) makes components keep
+  the prior's covariance shape unless the data insist;
+- ``cov_prior_scale``: the prior covariance is ``cov_prior_scale**2`` times the per-dimension data variance
+  (diagonal), so the expected component width is a fixed fraction of the data's spread, whatever the units.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning as SkConvergenceWarning
+from sklearn.mixture import BayesianGaussianMixture
+
+__all__ = ["DPGMMSettings", "fit_dpgmm", "relabel_by_order"]
+
+
+@dataclass
+class DPGMMSettings:
+    """Priors and truncation of one scikit-learn DP-GMM (all exposed in the model presets)."""
+
+    truncation: int = 20
+    alpha: float = 1.0
+    covariance_type: str = "full"
+    dof_extra: float = 10.0
+    cov_prior_scale: float = 0.1
+    mean_precision_prior: float = 1.0
+    max_iter: int = 500
+    n_init: int = 1
+    tol: float = 1e-4
+    reg_covar: float = 1e-6
+    init_params: str = "k-means++"
+
+
+def fit_dpgmm(X: np.ndarray, settings: DPGMMSettings, random_state: int | None = 0) -> tuple[np.ndarray, BayesianGaussianMixture, bool]:
+    """Fit a DP-GMM to the rows of ``X``; return (hard labels, fitted mixture, converged).
+
+    The truncation is capped at the number of rows; with one row, or rows that are all identical, every row is
+    one cluster (a mixture cannot be fitted and there is nothing to split).
+    """
+    X = np.asarray(X, dtype=float)
+    n, d = X.shape
+    if n == 0:
+        return np.zeros(0, dtype=int), None, True
+    spread = X.var(axis=0)
+    if n == 1 or np.all(spread <= 1e-12):
+        return np.zeros(n, dtype=int), None, True
+    spread = np.where(spread > 1e-12, spread, max(float(spread.max()), 1e-12) * 1e-3)
+    k = int(min(settings.truncation, n))
+    cov_prior = settings.cov_prior_scale**2 * spread
+    if settings.covariance_type == "full":
+        covariance_prior = np.diag(cov_prior)
+    elif settings.covariance_type == "tied":
+        covariance_prior = np.diag(cov_prior)
+    elif settings.covariance_type == "diag":
+        covariance_prior = cov_prior
+    else:  # spherical
+        covariance_prior = float(cov_prior.mean())
+    gm = BayesianGaussianMixture(
+        n_components=k,
+        covariance_type=settings.covariance_type,
+        weight_concentration_prior_type="dirichlet_process",
+        weight_concentration_prior=settings.alpha,
+        degrees_of_freedom_prior=d + settings.dof_extra,
+        covariance_prior=covariance_prior,
+        mean_precision_prior=settings.mean_precision_prior,
+        max_iter=settings.max_iter,
+        n_init=settings.n_init,
+        tol=settings.tol,
+        reg_covar=settings.reg_covar,
+        init_params=settings.init_params,
+        random_state=random_state,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SkConvergenceWarning)
+        labels = gm.fit_predict(X)
+    return labels.astype(int), gm, bool(gm.converged_)
+
+
+def relabel_by_order(labels: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, dict[int, int]]:
+    """Renumber labels 0..m-1 by increasing mean ``key`` (e.g. relative time), so names read in task order."""
+    labels = np.asarray(labels)
+    uniq = np.unique(labels)
+    means = [float(np.mean(key[labels == u])) for u in uniq]
+    order = [u for _, u in sorted(zip(means, uniq))]
+    mapping = {int(u): j for j, u in enumerate(order)}
+    return np.array([mapping[int(v)] for v in labels], dtype=int), mapping

@@ -1,0 +1,144 @@
+"""Nested transition-state clustering (Algorithm 1, steps 9-13; paper Section III-B).
+
+Transition states are clustered in one subspace and then, inside each cluster, in the other: kinematic first
+(alpha1) and visual inside (alpha2) as the paper's Algorithm 1, or visual first as the camera-ready text and the
+original code (``order="visual-first"``). With one modality there is one level.
+
+Every clusterer keeps the same small interface, so the point estimate and the Pyro mixture are interchangeable:
+
+- ``fit(kin, vis, sample_weight=None, order_key=None) -> self``: ``kin`` (M, dk) / ``vis`` (M, dv) are the two
+  parts of the M candidate transition states (either may be ``None`` or zero-width); ``sample_weight`` weights the
+  candidates (1/S for candidates pooled over S posterior draws); ``order_key`` (e.g. relative time in the demo)
+  only decides the cluster names, so that ``K1`` is the earliest transition of the task.
+- ``assign(kin, vis, draw=None, seed=0) -> (M,) array of cluster names``: a cluster per candidate. A point
+  clusterer returns its hard labels; a Bayesian one samples, using one joint draw of its globals per distinct value
+  of ``draw`` (so that candidates of one regime-path draw see one consistent clustering).
+
+Cluster names: ``K<a>`` / ``Z<a>`` at the outer level, ``K<a>.Z<b>`` (or ``Z<a>.K<b>``) when nested.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tscdl_bayes.errors import InputError
+from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm, relabel_by_order
+
+__all__ = ["ORDERS", "TransitionClusterer", "PointNestedClusterer", "split_levels", "cluster_name"]
+
+ORDERS = ("kinematic-first", "visual-first")
+
+
+def split_levels(kin: np.ndarray | None, vis: np.ndarray | None, order: str):
+    """Return ((outer data, outer letter), (inner data, inner letter)); a missing level is (None, None)."""
+    if order not in ORDERS:
+        raise InputError("order", f"unknown clustering order {order!r}", f"use one of {', '.join(ORDERS)}")
+    has_k = kin is not None and kin.size > 0 and kin.shape[1] > 0
+    has_z = vis is not None and vis.size > 0 and vis.shape[1] > 0
+    levels = [(kin, "K")] if has_k else []
+    if has_z:
+        levels.insert(0 if order == "visual-first" else len(levels), (vis, "Z"))
+    if not levels:
+        raise ValueError("transition states have neither a kinematic nor a visual part")
+    return levels[0], (levels[1] if len(levels) > 1 else (None, None))
+
+
+def cluster_name(outer_letter: str, outer: int, inner_letter: str | None = None, inner: int | None = None) -> str:
+    """``K1`` or ``K1.Z2`` (1-based, as users read them)."""
+    name = f"{outer_letter}{outer + 1}"
+    if inner_letter is not None and inner is not None:
+        name += f".{inner_letter}{inner + 1}"
+    return name
+
+
+class TransitionClusterer:
+    """Interface of a transition-state clusterer (see the module docstring)."""
+
+    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "TransitionClusterer":  # pragma: no cover
+        raise NotImplementedError
+
+    def assign(self, kin, vis, draw=None, seed: int | None = 0) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+
+@dataclass
+class _Level:
+    letter: str
+    labels: np.ndarray
+    mixture: object | None = field(repr=False, default=None)
+    converged: bool = True
+
+
+class PointNestedClusterer(TransitionClusterer):
+    """The paper's nested DP-GMM by scikit-learn: outer mixture (alpha1), then one inner mixture per outer cluster
+    (alpha2). ``assign`` on the fitted candidates returns the fitted labels; on other data, the most probable
+    component at each level."""
+
+    def __init__(
+        self,
+        *,
+        order: str = "kinematic-first",
+        outer: DPGMMSettings | None = None,
+        inner: DPGMMSettings | None = None,
+        random_state: int | None = 0,
+    ):
+        self.order = order
+        self.outer = outer or DPGMMSettings(truncation=10, alpha=1.0)
+        self.inner = inner or DPGMMSettings(truncation=5, alpha=1.0)
+        self.random_state = random_state
+
+    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "PointNestedClusterer":
+        (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)
+        m = A.shape[0]
+        key = np.zeros(m) if order_key is None else np.asarray(order_key, dtype=float)
+        outer_raw, outer_gm, conv = fit_dpgmm(A, self.outer, self.random_state) if m else (np.zeros(0, int), None, True)
+        outer_lab, outer_map = relabel_by_order(outer_raw, key) if m else (outer_raw, {})
+        self.outer_ = _Level(a_letter, outer_lab, outer_gm, conv)
+        self.outer_map_ = outer_map
+        self.inner_: dict[int, _Level] = {}
+        self.inner_maps_: dict[int, dict[int, int]] = {}
+        names = np.empty(m, dtype=object)
+        for a in np.unique(outer_lab):
+            rows = np.flatnonzero(outer_lab == a)
+            if B is None:
+                names[rows] = cluster_name(a_letter, int(a))
+                continue
+            raw, gm, conv_b = fit_dpgmm(B[rows], self.inner, self.random_state)
+            lab, mapping = relabel_by_order(raw, key[rows])
+            self.inner_[int(a)] = _Level(b_letter, lab, gm, conv_b)
+            self.inner_maps_[int(a)] = mapping
+            for r, b in zip(rows, lab):
+                names[r] = cluster_name(a_letter, int(a), b_letter, int(b))
+        self.labels_ = names
+        self.converged_ = bool(conv and all(lv.converged for lv in self.inner_.values()))
+        self._fit_shape = (A.shape, None if B is None else B.shape)
+        self._fit_data = (A, B)
+        return self
+
+    def assign(self, kin, vis, draw=None, seed: int | None = 0) -> np.ndarray:
+        (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)
+        fa, fb = self._fit_data
+        if A.shape == fa.shape and np.array_equal(A, fa) and (B is None or np.array_equal(B, fb)):
+            return self.labels_.copy()
+        outer = self._predict(self.outer_, self.outer_map_, A)
+        names = np.empty(A.shape[0], dtype=object)
+        for r, a in enumerate(outer):
+            lv = self.inner_.get(int(a))
+            if B is None or lv is None:
+                names[r] = cluster_name(a_letter, int(a)) if B is None else cluster_name(a_letter, int(a), b_letter, 0)
+            else:
+                b = self._predict(lv, self.inner_maps_[int(a)], B[r : r + 1])[0]
+                names[r] = cluster_name(a_letter, int(a), b_letter, int(b))
+        return names
+
+    @staticmethod
+    def _predict(level: _Level, mapping: dict[int, int], X: np.ndarray) -> np.ndarray:
+        if level.mixture is None:
+            return np.zeros(len(X), dtype=int)
+        # only components that hold fitted candidates have names; pick the most probable of those
+        known = np.array(sorted(mapping))
+        proba = level.mixture.predict_proba(X)[:, known]
+        raw = known[np.argmax(proba, axis=1)]
+        return np.array([mapping[int(v)] for v in raw], dtype=int)
