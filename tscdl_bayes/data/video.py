@@ -26,10 +26,14 @@ from tscdl_bayes.fileio import atomic_path
 
 # FFmpeg and OpenCV print their own warnings (e.g. "moov atom not found") straight to stderr. tscdl reports an
 # unreadable video as one InputError line instead, so both are quietened unless the user asked for their logs.
+# FFmpeg reads its level when OpenCV first opens a video; OpenCV's own level is set on the module.
+_QUIET_OPENCV = "OPENCV_LOG_LEVEL" not in os.environ
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
-os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
-import cv2  # noqa: E402  (after the environment above, which OpenCV reads when it starts)
+import cv2  # noqa: E402  (after the environment above)
+
+if _QUIET_OPENCV:
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
 
 __all__ = ["VIDEO_CODECS", "VIDEO_SUFFIXES", "count_frames", "read_frames", "load_video", "write_video"]
 
@@ -37,6 +41,8 @@ __all__ = ["VIDEO_CODECS", "VIDEO_SUFFIXES", "count_frames", "read_frames", "loa
 VIDEO_CODECS = {".avi": "MJPG", ".mp4": "mp4v"}
 #: Suffixes the loaders recognise as videos.
 VIDEO_SUFFIXES = tuple(VIDEO_CODECS)
+
+_REENCODE = "re-encode it (MJPG .avi or mp4v .mp4) or remove it"
 
 
 def _open(path: str | Path) -> cv2.VideoCapture:
@@ -47,21 +53,23 @@ def _open(path: str | Path) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         cap.release()
-        raise InputError(path, "cannot be opened as a video", "re-encode it (e.g. MJPG .avi or mp4v .mp4) or remove it")
+        raise InputError(path, "cannot be opened as a video", _REENCODE)
     return cap
 
 
 @functools.lru_cache(maxsize=1024)
-def _count_cached(path: str, size: int, mtime_ns: int) -> int:
-    cap = _open(path)
+def _count_cached(path: str, size: int, mtime_ns: int) -> int | None:
+    """Decoded frame count of ``path``; ``None`` when OpenCV cannot open it (the key includes size and mtime)."""
+    cap = cv2.VideoCapture(path)
+    if not cap.isOpened():
+        cap.release()
+        return None
     try:
         n = 0
         while cap.grab():
             n += 1
     finally:
         cap.release()
-    if n == 0:
-        raise InputError(path, "no frame of this video can be decoded", "re-encode it or remove it")
     return n
 
 
@@ -76,7 +84,12 @@ def count_frames(path: str | Path) -> int:
     if not path.is_file():
         raise InputError(path, "video file not found", "check the path")
     stat = path.stat()
-    return _count_cached(str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    n = _count_cached(str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if n is None:
+        raise InputError(path, "cannot be opened as a video", _REENCODE)
+    if n == 0:
+        raise InputError(path, "no frame of this video can be decoded", _REENCODE)
+    return n
 
 
 def _to_rgb(frame_bgr: np.ndarray) -> np.ndarray:
