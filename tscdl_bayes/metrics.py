@@ -37,7 +37,23 @@ __all__ = [
     "BoundaryScores",
     "boundary_scores",
     "boundary_scores_many",
+    "match_boundaries",
+    "IntervalScores",
+    "interval_scores",
+    "segments_from_transitions",
 ]
+
+
+def segments_from_transitions(transitions, n_frames: int) -> np.ndarray:
+    """Per-frame segment index implied by transition frames: frames 0..t1 are segment 0, t1+1..t2 segment 1, ...
+
+    (a transition at t is the last frame of its segment, paper Section III-A).
+    """
+    labels = np.zeros(int(n_frames), dtype=int)
+    for t in sorted(int(x) for x in transitions):
+        if 0 <= t < n_frames - 1:
+            labels[t + 1 :] += 1
+    return labels
 
 
 # -- small helpers -----------------------------------------------------------------------------------------------
@@ -301,10 +317,11 @@ class BoundaryScores(NamedTuple):
     f1: float
 
 
-def _match_count(true: np.ndarray, pred: np.ndarray, tol: float) -> int:
-    """Size of a maximum one-to-one matching of true to predicted frames with |t - p| <= tol."""
+def _matching(true: np.ndarray, pred: np.ndarray, tol: float) -> list[tuple[int, int]]:
+    """A maximum one-to-one matching of true to predicted frames with |t - p| <= tol, as (i_true, j_pred) pairs;
+    among maximum matchings, one of least total distance."""
     if true.size == 0 or pred.size == 0:
-        return 0
+        return []
     dist = np.abs(true[:, None] - pred[None, :]).astype(float)
     allowed = dist <= tol
     # Any disallowed pair costs more than all allowed pairs together, so the min-cost assignment first maximises the
@@ -312,7 +329,56 @@ def _match_count(true: np.ndarray, pred: np.ndarray, tol: float) -> int:
     big = float(tol) * min(true.size, pred.size) + 1.0
     cost = np.where(allowed, dist, big)
     rows, cols = linear_sum_assignment(cost)
-    return int(allowed[rows, cols].sum())
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if allowed[r, c]]
+
+
+def _match_count(true: np.ndarray, pred: np.ndarray, tol: float) -> int:
+    """Size of a maximum one-to-one matching of true to predicted frames with |t - p| <= tol."""
+    return len(_matching(true, pred, tol))
+
+
+def match_boundaries(true_frames, pred_frames, tol: float = 3) -> list[tuple[int, int]]:
+    """The (index into true, index into pred) pairs of the matching that :func:`boundary_scores` counts."""
+    return _matching(_frames_array(true_frames, "true_frames"), _frames_array(pred_frames, "pred_frames"),
+                     _check_tol(tol))
+
+
+class IntervalScores(NamedTuple):
+    """Coverage and sharpness of transition-time intervals against true transitions."""
+
+    coverage: float
+    mean_width: float
+    n_true: int
+    n_covered: int
+
+
+def interval_scores(list_true: Sequence, list_pred: Sequence, list_lo: Sequence, list_hi: Sequence,
+                    tol: float = 3) -> IntervalScores:
+    """Coverage of true transitions by the credible intervals of the predicted transitions matched to them.
+
+    Each true transition t is matched to at most one predicted transition (the matching of :func:`boundary_scores`
+    within ``tol``); it is covered when its match's interval satisfies lo <= t <= hi. Unmatched true transitions
+    count as not covered, so coverage <= recall. ``mean_width`` is the mean of hi - lo over the matched predictions
+    (0 for an interval of one frame). Coverage of an empty truth is NaN.
+    """
+    tol = _check_tol(tol)
+    if not len(list_true) == len(list_pred) == len(list_lo) == len(list_hi):
+        raise ValueError("list_true, list_pred, list_lo and list_hi must have one entry per demo")
+    n_true = n_cov = 0
+    widths: list[float] = []
+    for tf, pf, lo, hi in zip(list_true, list_pred, list_lo, list_hi):
+        t = _frames_array(tf, "true_frames")
+        p = _frames_array(pf, "pred_frames")
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        if lo.shape != p.shape or hi.shape != p.shape:
+            raise ValueError("lo and hi need one value per predicted transition")
+        n_true += t.size
+        for i, j in _matching(t, p, tol):
+            widths.append(float(hi[j] - lo[j]))
+            n_cov += int(lo[j] <= t[i] <= hi[j])
+    coverage = n_cov / n_true if n_true else float("nan")
+    return IntervalScores(float(coverage), float(np.mean(widths)) if widths else float("nan"), n_true, n_cov)
 
 
 def _scores(tp: int, n_true: int, n_pred: int) -> BoundaryScores:

@@ -74,26 +74,53 @@ class _Level:
 class PointNestedClusterer(TransitionClusterer):
     """The paper's nested DP-GMM by scikit-learn: outer mixture (alpha1), then one inner mixture per outer cluster
     (alpha2). ``assign`` on the fitted candidates returns the fitted labels; on other data, the most probable
-    component at each level."""
+    component at each level. The priors are those of :mod:`tscdl_bayes.mixture` (shared by both levels)."""
 
     def __init__(
         self,
         *,
         order: str = "kinematic-first",
-        outer: DPGMMSettings | None = None,
-        inner: DPGMMSettings | None = None,
+        alpha1: float = 1.0,
+        alpha2: float = 1.0,
+        truncation1: int = 10,
+        truncation2: int = 5,
+        covariance_type: str = "full",
+        dof_extra: float = 2.0,
+        cov_prior_scale: float = 0.3,
+        reg_covar: float = 1e-3,
         random_state: int | None = 0,
     ):
         self.order = order
-        self.outer = outer or DPGMMSettings(truncation=10, alpha=1.0)
-        self.inner = inner or DPGMMSettings(truncation=5, alpha=1.0)
+        self.alpha1 = alpha1
+        self.alpha2 = alpha2
+        self.truncation1 = truncation1
+        self.truncation2 = truncation2
+        self.covariance_type = covariance_type
+        self.dof_extra = dof_extra
+        self.cov_prior_scale = cov_prior_scale
+        self.reg_covar = reg_covar
         self.random_state = random_state
+
+    def get_params(self) -> dict:
+        import inspect
+
+        return {p: getattr(self, p) for p in inspect.signature(type(self).__init__).parameters if p != "self"}
+
+    def _settings(self, level: int) -> DPGMMSettings:
+        return DPGMMSettings(
+            truncation=self.truncation1 if level == 1 else self.truncation2,
+            alpha=self.alpha1 if level == 1 else self.alpha2,
+            covariance_type=self.covariance_type,
+            dof_extra=self.dof_extra,
+            cov_prior_scale=self.cov_prior_scale,
+            reg_covar=self.reg_covar,
+        )
 
     def fit(self, kin, vis, sample_weight=None, order_key=None) -> "PointNestedClusterer":
         (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)
         m = A.shape[0]
         key = np.zeros(m) if order_key is None else np.asarray(order_key, dtype=float)
-        outer_raw, outer_gm, conv = fit_dpgmm(A, self.outer, self.random_state) if m else (np.zeros(0, int), None, True)
+        outer_raw, outer_gm, conv = fit_dpgmm(A, self._settings(1), self.random_state) if m else (np.zeros(0, int), None, True)
         outer_lab, outer_map = relabel_by_order(outer_raw, key) if m else (outer_raw, {})
         self.outer_ = _Level(a_letter, outer_lab, outer_gm, conv)
         self.outer_map_ = outer_map
@@ -105,7 +132,7 @@ class PointNestedClusterer(TransitionClusterer):
             if B is None:
                 names[rows] = cluster_name(a_letter, int(a))
                 continue
-            raw, gm, conv_b = fit_dpgmm(B[rows], self.inner, self.random_state)
+            raw, gm, conv_b = fit_dpgmm(B[rows], self._settings(2), self.random_state)
             lab, mapping = relabel_by_order(raw, key[rows])
             self.inner_[int(a)] = _Level(b_letter, lab, gm, conv_b)
             self.inner_maps_[int(a)] = mapping

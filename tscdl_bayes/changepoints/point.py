@@ -1,0 +1,134 @@
+"""The paper's change points as a point estimate: a scikit-learn DP-GMM over stacked windows.
+
+Algorithm 1, steps 4-8: stack x_bar(t) = (x(t+1), x(t), x(t-1)) for every demo into N, fit a DP-GMM to N (full
+covariance by default: the x(t+1)-x(t) cross-covariance is what encodes the linear dynamics, Moldovan's duality,
+Section III-A), and call t a change point when the component of N(t) differs from that of N(t+1) within the same
+demo. Windows never cross demos (the original code's loop did; that bug is not reproduced).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
+
+__all__ = ["PointDPGMM"]
+
+
+class PointDPGMM(ChangepointModel):
+    """DP-GMM change points by ``BayesianGaussianMixture`` (see :mod:`tscdl_bayes.mixture` for the priors).
+
+    Parameters
+    ----------
+    window, window_mode : the stacked window (paper: 3, ``centred``; original code: ``forward``)
+    basis : ``difference`` (default) fits the mixture to (x(t), x(t+1)-x(t), x(t)-x(t-1)), ``raw`` to the stacked
+        states as Algorithm 1 writes them; the same model family, but see ``states.window_basis`` for why the
+        priors behave far better in the difference basis. Columns are standardised in either case.
+    truncation : upper bound on the number of components (the original code used mean demo length / 45)
+    alpha : DP concentration alpha0
+    covariance_type : ``full`` (default), ``diag`` (the original code), ``tied`` or ``spherical``
+    dof_extra, cov_prior_scale, mean_precision_prior : priors of the mixture (mixture.py)
+    reg_covar : variance added to every component's diagonal (in standardised units); it must stay below the
+        squared step-to-step change that separates regimes, or the dynamics become invisible
+    max_iter, n_init : variational EM iterations and restarts
+    random_state : seed
+    """
+
+    name = "tscdl-point"
+
+    def __init__(
+        self,
+        *,
+        window: int = 3,
+        window_mode: str = "centred",
+        basis: str = "difference",
+        truncation: int = 10,
+        alpha: float = 1.0,
+        covariance_type: str = "full",
+        dof_extra: float = 0.0,
+        cov_prior_scale: float = 0.1,
+        mean_precision_prior: float = 1.0,
+        reg_covar: float = 1e-4,
+        max_iter: int = 500,
+        n_init: int = 1,
+        random_state: int | None = 0,
+    ):
+        self.window = window
+        self.window_mode = window_mode
+        self.basis = basis
+        self.truncation = truncation
+        self.alpha = alpha
+        self.covariance_type = covariance_type
+        self.dof_extra = dof_extra
+        self.cov_prior_scale = cov_prior_scale
+        self.mean_precision_prior = mean_precision_prior
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.n_init = n_init
+        self.random_state = random_state
+
+    def _settings(self) -> DPGMMSettings:
+        return DPGMMSettings(
+            truncation=self.truncation,
+            alpha=self.alpha,
+            covariance_type=self.covariance_type,
+            dof_extra=self.dof_extra,
+            cov_prior_scale=self.cov_prior_scale,
+            mean_precision_prior=self.mean_precision_prior,
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            n_init=self.n_init,
+        )
+
+    def fit(self, space: StateSpace) -> "PointDPGMM":
+        start = time.perf_counter()
+        win = stack_windows(space, self.window, self.window_mode)
+        X = window_basis(win, self.basis)
+        self.scaler_ = ColumnScaler.fit(X)
+        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state)
+        self.mixture_ = gm
+        self.labels_ = labels
+        self.n_used_ = int(len(np.unique(labels)))
+        self.converged_ = converged
+        self.diagnostics_ = {
+            "converged": converged,
+            "n_components_used": self.n_used_,
+            "truncation": min(self.truncation, len(win.X)),
+            "n_iter": None if gm is None else int(gm.n_iter_),
+            "lower_bound": None if gm is None else float(gm.lower_bound_),
+            "seconds": time.perf_counter() - start,
+        }
+        self._fit_windows = win
+        return self
+
+    def _labels_for(self, space: StateSpace):
+        win = stack_windows(space, self.window, self.window_mode)
+        same = self._fit_windows is not None and win.X.shape == self._fit_windows.X.shape and np.array_equal(
+            win.X, self._fit_windows.X
+        )
+        if same:
+            return win, self.labels_
+        if self.mixture_ is None:
+            return win, np.zeros(len(win.X), dtype=int)
+        return win, self.mixture_.predict(self.scaler_.transform(window_basis(win, self.basis))).astype(int)
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        """The one-draw case: the hard assignment path per demo (``n_draws`` is ignored)."""
+        win, labels = self._labels_for(space)
+        frames, paths = [], []
+        for i in range(len(space.states)):
+            rows = win.rows(i)
+            frames.append(win.t[rows])
+            paths.append(labels[rows])
+        return RegimePosterior.from_point_paths(
+            frames, paths, n_regimes=self.truncation, diagnostics=dict(self.diagnostics_)
+        )
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_fit_windows"] = None  # the training data is not part of the model
+        return state

@@ -1,0 +1,65 @@
+"""Options and steps that several commands share: loading data, parsing ``--set``, the built-in task."""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from tscdl_bayes.errors import InputError
+
+__all__ = ["add_data_options", "load_data", "parse_overrides", "SYNTHETIC_CONDITIONS"]
+
+#: the paper's four synthetic conditions (Section V-C.1) by name
+SYNTHETIC_CONDITIONS = {
+    "noise-free": {},
+    "hide-y": {"hide_y": True},
+    "control-noise": {"control_noise": 0.25},
+    "sensor-noise": {"sensor_noise": 0.25},
+}
+
+
+def add_data_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("data")
+    g.add_argument("--resample", type=int, default=None, metavar="N",
+                   help="keep every N-th frame (default 1 for a demo folder, 3 for JIGSAWS: 30 Hz -> 10 Hz)")
+    g.add_argument("--standardize-demos", action="store_true",
+                   help="z-score each demo's kinematic columns on its own before anything else")
+    g.add_argument("--kinematics", choices=("slave", "master", "all"), default="slave",
+                   help="JIGSAWS columns: the 38 slave (PSM) columns (default, as the paper), master, or all 76")
+
+
+def load_data(args: argparse.Namespace, window: int = 3):
+    """The demos named by ``args.data`` (folder or JIGSAWS), validated."""
+    from tscdl_bayes.data.load import load_demos
+
+    return load_demos(args.data, resample=args.resample, standardize=args.standardize_demos,
+                      kinematics=args.kinematics, min_frames=window)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word is a string
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """``["pruning.rho=0.6", "changepoints.covariance_type=diag"]`` -> {"pruning.rho": 0.6, ...} (TOML values)."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise InputError("--set", f"{item!r} is not section.key=value", "e.g. --set pruning.rho=0.6")
+        key, value = item.split("=", 1)
+        out[key.strip()] = _parse_value(value.strip())
+    return out
+
+
+def check_out(path: Path, *, data: Path | None = None) -> Path:
+    """OUT must be a folder or not exist, and must not be the data folder itself."""
+    if path.exists() and not path.is_dir():
+        raise InputError(path, "exists and is not a folder", "choose another --out")
+    if data is not None and path.resolve() == Path(data).resolve():
+        raise InputError(path, "is the data folder", "write the outputs somewhere else")
+    return path

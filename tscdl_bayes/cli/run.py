@@ -1,0 +1,95 @@
+"""``tscdl run [DATA] --model NAME --out OUT``: segment a demo folder (or the built-in synthetic task)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, add_data_options, check_out, load_data, parse_overrides
+
+__all__ = ["add_parser", "main"]
+
+_DESCRIPTION = """\
+Segment every demonstration in DATA (a demo folder or a JIGSAWS task folder) with a model preset and write the
+results to OUT. Without DATA, runs on the built-in synthetic task (the paper's point robot, Fig. 4; choose the
+condition with --synthetic) and scores the result against the true transitions.
+
+Models (presets in models/, or a path to your own .toml):
+  tscdl-point   the paper's TSC-DL point estimate (scikit-learn DP-GMMs, Algorithm 1)
+  bayes-dpgmm   the same mixtures as Pyro models: every transition gets P(exists) and a credible interval
+  slds          an explicit switching linear dynamical system (sticky HDP-HMM prior) as the change-point model
+
+Outputs: transitions.csv (one row per transition; 1-based frames, a transition at f is the last frame before the
+regime changes), clusters.csv, frames.csv, summary.json (settings, metrics when labels exist, run time),
+segmentation.png, result.json, fit.pkl (for 'tscdl segment'), posterior.nc (Bayesian models), jackknife.csv
+(--jackknife). Interrupt with Ctrl-C at any time: finished jackknife runs are kept in OUT/checkpoints and reused."""
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("run", help="segment demonstrations with a model preset (TSC-DL or Bayesian)",
+                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
+                   help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
+    p.add_argument("--model", default="tscdl-point", metavar="NAME",
+                   help="preset name (tscdl-point, bayes-dpgmm, slds) or path to a .toml (default tscdl-point)")
+    p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
+                   help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
+    p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument("--jackknife", action="store_true",
+                   help="also run the leave-one-out jackknife (paper IV-B): jk_mean, jk_sd, jk_hit per transition")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0); same seed, same output")
+    p.add_argument("--draws", type=int, default=None, metavar="N",
+                   help="posterior draws of the regime paths (Bayesian models; default: the preset's)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", dest="overrides",
+                   help="override a preset value, e.g. --set pruning.rho=0.6 (repeatable)")
+    g = p.add_argument_group("built-in synthetic task (when DATA is omitted)")
+    g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
+                   help="the paper's condition to generate (default noise-free)")
+    g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
+    add_data_options(p)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bars (default: only on a terminal)")
+    return p
+
+
+def main(args: argparse.Namespace) -> int:
+    from tscdl_bayes.config import load_model
+    from tscdl_bayes.errors import InputError
+    from tscdl_bayes.report.outputs import describe_run, write_outputs
+
+    started = time.perf_counter()
+    check_out(args.out, data=args.data)
+    preset = load_model(args.model)
+    overrides = parse_overrides(args.overrides)
+    if args.modality:
+        overrides["states.modality"] = args.modality
+    if args.draws is not None:
+        if args.draws < 1:
+            raise InputError("--draws", f"must be at least 1, got {args.draws}")
+        overrides["posterior.n_draws"] = args.draws
+    if overrides:
+        preset = preset.with_overrides(overrides)
+    window = int(preset.changepoint_params.get("window", 3))
+    truth = None
+    if args.data is None:
+        from tscdl_bayes.data.synthetic import synthesize
+
+        if args.synthetic_demos < 3:
+            raise InputError("--synthetic-demos", f"must be at least 3, got {args.synthetic_demos}")
+        task = synthesize(args.synthetic_demos, seed=args.seed, **SYNTHETIC_CONDITIONS[args.synthetic])
+        demos, truth = task.demos, task.truth
+        data_info = {"source": "built-in synthetic task", "condition": args.synthetic, **task.settings}
+    else:
+        demos = load_data(args, window)
+        data_info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
+                     "standardize_demos": args.standardize_demos}
+    segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
+    demos.require(segmenter.modality)
+    result = segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    summary = write_outputs(result, demos, args.out, segmenter=segmenter, truth=truth, data_info=data_info,
+                            description=preset.description, started=started)
+    if args.data is None:
+        task.write(args.out / "synthetic", overwrite=True)
+    print(describe_run(summary, args.out))
+    return 0

@@ -1,0 +1,162 @@
+"""Everything ``tscdl run`` and ``tscdl segment`` write, derived from one SegmentationResult.
+
+- ``transitions.csv``  one row per predicted transition: demo, frame, cluster (1-based frames; a transition at f is
+  the last frame before the regime changes), plus p_exists, t_mean, t_lo, t_hi for a Bayesian model and
+  jk_mean, jk_sd, jk_hit with the jackknife
+- ``clusters.csv``     transition-state clusters: survival (P(survives)), weighted coverage, members
+- ``frames.csv``       per frame: the regime (point estimate or Viterbi/MAP path) and P(transition after it)
+- ``jackknife.csv``    the jackknife's transition windows (with --jackknife)
+- ``summary.json``     settings, data, per-demo and overall metrics (when labels exist), diagnostics, run time
+- ``segmentation.png`` per demo: kinematic trace, predicted transitions, manual boundaries
+- ``result.json``      the whole result (``SegmentationResult.load``)
+- ``fit.pkl``          the fitted model, for ``tscdl segment`` (run only)
+- ``posterior.nc``     ArviZ InferenceData of a Bayesian fit (run only)
+
+Each file is written atomically (temporary name, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tscdl_bayes import __version__
+from tscdl_bayes.data.demo import DemoSet
+from tscdl_bayes.fileio import atomic_file
+from tscdl_bayes.report.evaluate import evaluate
+from tscdl_bayes.report.plots import plot_segmentation
+from tscdl_bayes.result import SegmentationResult, _clean
+
+__all__ = ["write_outputs", "transitions_table", "frames_table"]
+
+BAYES_COLUMNS = ["p_exists", "t_mean", "t_lo", "t_hi"]
+JK_COLUMNS = ["jk_mean", "jk_sd", "jk_hit"]
+
+
+def transitions_table(result: SegmentationResult):
+    """``to_frame()`` without the columns this result cannot fill (probabilities for a point estimate, jackknife
+    columns without a jackknife)."""
+    frame = result.to_frame()
+    drop = []
+    if not result.is_bayesian:
+        drop += BAYES_COLUMNS
+    if result.jackknife is None:
+        drop += JK_COLUMNS
+    return frame.drop(columns=drop)
+
+
+def frames_table(result: SegmentationResult):
+    import pandas as pd
+
+    parts = []
+    for d, n in zip(result.demo_ids, result.n_frames):
+        parts.append(pd.DataFrame({
+            "demo": d,
+            "frame": np.arange(1, n + 1),
+            "regime": result.regimes[d],
+            "p_transition": result.p_transition[d],
+        }))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _write_csv(frame, path: Path) -> None:
+    with atomic_file(path) as fh:
+        frame.to_csv(fh, index=False, float_format="%.4g")
+
+
+def write_outputs(
+    result: SegmentationResult,
+    demos: DemoSet,
+    out: str | Path,
+    *,
+    segmenter=None,
+    truth: dict[str, np.ndarray] | None = None,
+    data_info: dict[str, Any] | None = None,
+    description: str = "",
+    started: float | None = None,
+) -> dict[str, Any]:
+    """Write the output folder; returns the summary dict (also in ``summary.json``)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = ["transitions.csv", "clusters.csv", "frames.csv"]
+    _write_csv(transitions_table(result), out / "transitions.csv")
+    _write_csv(result.clusters_frame(), out / "clusters.csv")
+    _write_csv(frames_table(result), out / "frames.csv")
+    if result.jackknife is not None:
+        _write_csv(result.jackknife_frame(), out / "jackknife.csv")
+        files.append("jackknife.csv")
+    if segmenter is not None and hasattr(segmenter, "changepoints_") and result.is_bayesian:
+        try:
+            from tscdl_bayes.report.arviz import write_posterior
+        except ImportError:  # pragma: no cover - arviz is a dependency
+            write_posterior = None
+        if write_posterior is not None:
+            write_posterior(segmenter, result, demos, out / "posterior.nc")
+            result.posterior_path = str(out / "posterior.nc")
+            files.append("posterior.nc")
+    if segmenter is not None and hasattr(segmenter, "changepoints_"):
+        segmenter.save(out / "fit.pkl")
+        files.append("fit.pkl")
+    space = getattr(segmenter, "space_", None) if segmenter is not None else None
+    if space is not None and list(space.ids) != list(result.demo_ids):
+        space = space.transform(demos)
+    scores = evaluate(result, demos, truth=truth, space=space)
+    plot_segmentation(result, demos, out / "segmentation.png")
+    files.append("segmentation.png")
+    result.save(out / "result.json")
+    files += ["result.json", "summary.json"]
+    per_demo = {}
+    for d in result.demo_ids:
+        rows = result.transitions_for(d)
+        per_demo[d] = {
+            "n_frames": int(demos[d].n_frames),
+            "n_transitions": len(rows),
+            "n_transitions_p_gt_0.5": len(result.transitions_for(d, 0.5)),
+            "transitions": [t.frame + 1 for t in rows],
+            **(scores.get("per_demo", {}).get(d, {})),
+        }
+    summary = {
+        "tscdl_bayes_version": __version__,
+        "model": result.model,
+        "description": description,
+        "data": data_info or {},
+        "seed": result.seed,
+        "n_demos": len(result.demo_ids),
+        "n_draws": result.n_draws,
+        "n_transitions": len(result.transitions),
+        "n_clusters": len(result.clusters),
+        "n_surviving_clusters": len(result.surviving_clusters()),
+        "metrics": scores.get("overall", {}),
+        "per_demo": per_demo,
+        "settings": result.settings,
+        "diagnostics": result.diagnostics,
+        "timings_s": result.timings,
+        "run_time_s": (time.perf_counter() - started) if started is not None else result.timings.get("total"),
+        "files": files,
+        "frames": "1-based in every file; a transition at frame f is the last frame before the regime changes",
+    }
+    with atomic_file(out / "summary.json") as fh:
+        json.dump(_clean(summary), fh, indent=1)
+    return summary
+
+
+def describe_run(summary: dict[str, Any], out: Path) -> str:
+    """A short terminal report of a finished run."""
+    from tscdl_bayes.report.evaluate import format_metrics
+
+    lines = [
+        f"{summary['model']}: {summary['n_demos']} demos, {summary['n_transitions']} transitions in "
+        f"{summary['n_surviving_clusters']}/{summary['n_clusters']} surviving transition-state clusters "
+        f"({summary['run_time_s']:.1f} s)",
+    ]
+    metrics = summary.get("metrics") or {}
+    lines.append("  " + (format_metrics({"overall": metrics}) if metrics else "no labels: metrics skipped"))
+    conv = (summary.get("diagnostics") or {}).get("changepoints", {}).get("converged")
+    if conv is False:
+        lines.append("  warning: the change-point fit did not converge (see summary.json diagnostics)")
+    lines.append(f"  wrote {', '.join(summary['files'])} to {out}")
+    return "\n".join(lines)

@@ -1,0 +1,76 @@
+"""``OUT/segmentation.png``: per demo, a kinematic trace, the predicted transitions and the manual boundaries.
+
+Frames on the x axis are 1-based, as in the label files. Predicted transitions are solid lines (for a Bayesian
+result their opacity is P(exists) and the shaded band is the credible interval); manual boundaries are dashed;
+a Bayesian result also shows P(transition) per frame on a second axis.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tscdl_bayes.data.demo import DemoSet
+from tscdl_bayes.result import SegmentationResult
+
+__all__ = ["plot_segmentation", "MAX_PANELS"]
+
+MAX_PANELS = 24
+
+
+def _trace(demo) -> tuple[np.ndarray, list[str]]:
+    if demo.kinematics is not None:
+        k = demo.kinematics[:, : min(3, demo.kinematics.shape[1])]
+        return k, list(demo.columns[: k.shape[1]])
+    z = demo.features[:, : min(3, demo.features.shape[1])]
+    return z, [f"z{j + 1}" for j in range(z.shape[1])]
+
+
+def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Path, *, min_p: float = 0.5) -> Path:
+    """Draw up to ``MAX_PANELS`` demos (in result order) and save a PNG atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tscdl_bayes.fileio import atomic_path
+
+    ids = result.demo_ids[:MAX_PANELS]
+    n = len(ids)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.7 * n + 0.8), squeeze=False, sharex=False)
+    for ax, demo_id in zip(axes[:, 0], ids):
+        demo = demos[demo_id]
+        trace, names = _trace(demo)
+        frames = np.arange(1, demo.n_frames + 1)
+        for j in range(trace.shape[1]):
+            ax.plot(frames, trace[:, j], lw=1.0, label=names[j])
+        for b in demo.label_boundaries():
+            ax.axvline(b + 1, color="k", ls="--", lw=0.9, alpha=0.8)
+        for t in result.transitions_for(demo_id):
+            p = 1.0 if np.isnan(t.p_exists) else float(t.p_exists)
+            if p <= 0.0:
+                continue
+            color = "tab:red" if (np.isnan(t.p_exists) or t.p_exists > min_p) else "tab:orange"
+            ax.axvline(t.frame + 1, color=color, lw=1.6, alpha=max(0.2, p))
+            if not np.isnan(t.t_lo):
+                ax.axvspan(t.t_lo + 1 - 0.5, t.t_hi + 1 + 0.5, color=color, alpha=0.12 * max(0.2, p), lw=0)
+        if result.is_bayesian and demo_id in result.p_transition:
+            ax2 = ax.twinx()
+            ax2.plot(frames, result.p_transition[demo_id], color="0.4", lw=0.8)
+            ax2.set_ylim(0, 1.05)
+            ax2.set_yticks([0, 1])
+            ax2.tick_params(labelsize=6)
+        ax.set_xlim(0.5, demo.n_frames + 0.5)
+        ax.set_ylabel(demo_id, fontsize=7)
+        ax.tick_params(labelsize=6)
+    axes[0, 0].legend(fontsize=6, loc="upper right", ncol=3)
+    title = f"{result.model}: predicted transitions (solid) and manual boundaries (dashed); frames 1-based"
+    if len(result.demo_ids) > MAX_PANELS:
+        title += f"; first {MAX_PANELS} of {len(result.demo_ids)} demos"
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,120 @@
+"""Transition events: times pooled over draws (posterior draws or jackknife runs) grouped into events.
+
+One demo may reach one transition-state cluster several times (a suturing demo repeats each throw), and one draw
+may place a transition a frame earlier or later than another. ``group_events`` takes the transition times of one
+demo (in one cluster) from every draw and returns events: for each, the fraction of draws that have it (P(exists),
+or the jackknife hit rate), and the distribution of its time (mean, sd, central credible interval). Each draw
+contributes at most one time per event (the one nearest the event's centre), so a draw that flickers around a
+boundary still counts once.
+
+Grouping: ``kmeans`` uses m = the median number of times per draw that has any (at least 1) as the number of
+events, and 1-d k-means (quantile start, deterministic); ``dpgmm`` clusters the pooled times by a DP-GMM with
+concentration alpha4 (Algorithm 1, step 21, as the paper does for the jackknife).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+
+__all__ = ["Event", "group_events", "credible_interval"]
+
+
+@dataclass
+class Event:
+    """One transition event of one demo: ``times[k]`` is its time in draw ``draws[k]``; ``index[k]`` is the
+    position of that time in the arrays given to :func:`group_events`."""
+
+    times: np.ndarray
+    draws: np.ndarray
+    index: np.ndarray
+    p: float
+    mean: float
+    median: float
+    sd: float
+    lo: float
+    hi: float
+
+
+def credible_interval(x: np.ndarray, mass: float = 0.9) -> tuple[float, float]:
+    """Central interval holding ``mass`` of the sample (inclusive quantiles, on the integer frame grid)."""
+    if len(x) == 0:
+        return float("nan"), float("nan")
+    q = (1.0 - mass) / 2.0
+    lo, hi = np.quantile(x, [q, 1.0 - q], method="inverted_cdf")
+    return float(lo), float(hi)
+
+
+def _kmeans_1d(x: np.ndarray, m: int, iters: int = 50) -> np.ndarray:
+    centres = np.quantile(x, (np.arange(m) + 0.5) / m)
+    for _ in range(iters):
+        lab = np.argmin(np.abs(x[:, None] - centres[None, :]), axis=1)
+        new = np.array([x[lab == k].mean() if np.any(lab == k) else centres[k] for k in range(m)])
+        if np.allclose(new, centres):
+            break
+        centres = new
+    return np.unique(np.round(centres, 6))
+
+
+def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int) -> np.ndarray:
+    if method == "kmeans":
+        counts = np.bincount(draws)
+        counts = counts[counts > 0]
+        m = max(1, int(np.round(np.median(counts))))
+        m = min(m, len(np.unique(times)))
+        return _kmeans_1d(times.astype(float), m)
+    if method == "dpgmm":
+        counts = np.bincount(draws)
+        trunc = int(min(len(times), max(2, 2 * counts.max() + 1)))
+        settings = DPGMMSettings(truncation=trunc, alpha=alpha, covariance_type="full", dof_extra=2.0,
+                                 cov_prior_scale=0.05)
+        lab, _, _ = fit_dpgmm(times[:, None].astype(float), settings, seed)
+        return np.unique([times[lab == k].mean() for k in np.unique(lab)])
+    raise ValueError(f"unknown event grouping method {method!r}; use kmeans or dpgmm")
+
+
+def group_events(
+    times: np.ndarray,
+    draws: np.ndarray,
+    n_draws: int,
+    *,
+    mass: float = 0.9,
+    method: str = "kmeans",
+    alpha: float = 1.0,
+    seed: int = 0,
+) -> list[Event]:
+    """Group the times of one demo (and cluster) from ``n_draws`` draws into events, in time order."""
+    times = np.asarray(times, dtype=float)
+    draws = np.asarray(draws, dtype=int)
+    if len(times) == 0:
+        return []
+    centres = _centres(times, draws, method, alpha, seed)
+    nearest = np.argmin(np.abs(times[:, None] - centres[None, :]), axis=1)
+    events = []
+    for k, c in enumerate(centres):
+        rows = np.flatnonzero(nearest == k)
+        if len(rows) == 0:
+            continue
+        # one time per draw: the one nearest the centre
+        order = rows[np.lexsort((np.abs(times[rows] - c), draws[rows]))]
+        _, first = np.unique(draws[order], return_index=True)
+        chosen = order[first]
+        t = times[chosen]
+        lo, hi = credible_interval(t, mass)
+        events.append(
+            Event(
+                times=t,
+                draws=draws[chosen],
+                index=chosen,
+                p=len(chosen) / max(n_draws, 1),
+                mean=float(t.mean()),
+                median=float(np.quantile(t, 0.5, method="inverted_cdf")),
+                sd=float(t.std(ddof=1)) if len(t) > 1 else 0.0,
+                lo=lo,
+                hi=hi,
+            )
+        )
+    return sorted(events, key=lambda e: e.mean)

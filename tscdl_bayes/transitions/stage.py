@@ -1,0 +1,149 @@
+"""The transition-state stage shared by every model: candidates -> clusters -> pruning -> transitions.
+
+Given a :class:`RegimePosterior` (S joint draws of each demo's regime path; S = 1 for the point estimate):
+
+1. the change points of every draw are the candidate transition states (Algorithm 1, step 8);
+2. one nested clusterer is fitted to all candidates (each weighted 1/S) and assigns every candidate a cluster,
+   one joint draw per regime-path draw (steps 9-13);
+3. the weighted pruning rule is applied per draw (steps 14-16, Section IV-D), giving P(survives) per cluster;
+4. per demo, the candidates kept in their draw are grouped in time into events (:mod:`events`): P(exists) is the
+   fraction of draws with the event, and its time has a posterior mean and credible interval. An event's cluster
+   is the one most of its draws put it in (``p_cluster`` in the diagnostics says how sure that is).
+
+For the point estimate every kept candidate is a transition, and probabilities and intervals stay unknown (NaN).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tscdl_bayes.changepoints.base import RegimePosterior
+from tscdl_bayes.result import Transition, TransitionCluster
+from tscdl_bayes.states import StateSpace
+from tscdl_bayes.transitions.candidates import Candidates, collect_candidates
+from tscdl_bayes.transitions.clustering import TransitionClusterer
+from tscdl_bayes.transitions.events import credible_interval, group_events
+from tscdl_bayes.transitions.pruning import PruningResult, outer_of, prune_draws
+
+__all__ = ["StageSettings", "StageOutput", "transition_stage", "summarise"]
+
+
+@dataclass
+class StageSettings:
+    """Pruning and summary settings of the transition-state stage."""
+
+    rho: float = 0.5
+    level: str = "inner"
+    interval: float = 0.9
+    min_p: float = 0.05
+    event_method: str = "kmeans"
+    min_gap: int = 0
+
+
+@dataclass
+class StageOutput:
+    transitions: list[Transition]
+    clusters: list[TransitionCluster]
+    candidates: Candidates
+    labels: np.ndarray
+    pruning: PruningResult
+    diagnostics: dict = field(default_factory=dict)
+
+
+def transition_stage(
+    posterior: RegimePosterior,
+    space: StateSpace,
+    clusterer: TransitionClusterer,
+    weights: np.ndarray,
+    settings: StageSettings,
+    seed: int | None = 0,
+) -> StageOutput:
+    """Fit ``clusterer`` on the candidates of ``posterior`` and summarise (see the module docstring)."""
+    cand = collect_candidates(posterior, space, settings.min_gap)
+    if len(cand):
+        clusterer.fit(cand.kin, cand.vis, sample_weight=cand.weight, order_key=cand.rel_time)
+        labels = np.asarray(clusterer.assign(cand.kin, cand.vis, draw=cand.draw, seed=seed)).astype(str)
+    else:
+        labels = np.zeros(0, dtype=str)
+    return summarise(cand, labels, space, weights, settings, clusterer=clusterer)
+
+
+def summarise(
+    cand: Candidates,
+    labels: np.ndarray,
+    space: StateSpace,
+    weights: np.ndarray,
+    settings: StageSettings,
+    clusterer: TransitionClusterer | None = None,
+    survivors: set[str] | None = None,
+) -> StageOutput:
+    """Prune per draw and turn kept candidates into transitions and cluster summaries.
+
+    With ``survivors`` (the clusters that survived when the model was fitted) pruning is not re-judged on these
+    demos: candidates are kept when their cluster is one of ``survivors`` (used when segmenting new demos).
+    """
+    S = cand.n_draws
+    pr = prune_draws(cand.draw, cand.demo, labels, weights, settings.rho, S, settings.level)
+    keep = pr.keep if survivors is None else np.isin(labels, sorted(survivors))
+    ids = space.ids
+    transitions: list[Transition] = []
+    p_cluster: dict[str, list[float]] = {}
+    for i, demo_id in enumerate(ids):
+        rows = np.flatnonzero((cand.demo == i) & keep)
+        if S == 1:
+            for r in rows:
+                transitions.append(Transition(demo=demo_id, frame=int(cand.frame[r]), cluster=str(labels[r])))
+            continue
+        for ev in group_events(cand.frame[rows], cand.draw[rows], S, mass=settings.interval,
+                               method=settings.event_method, seed=0):
+            if ev.p < settings.min_p:
+                continue
+            # the event's cluster: the most frequent label among the times it took from each draw
+            labs = labels[rows[ev.index]].tolist()
+            name, count = Counter(labs).most_common(1)[0]
+            p_cluster.setdefault(demo_id, []).append(count / len(labs))
+            transitions.append(
+                Transition(
+                    demo=demo_id,
+                    frame=int(round(ev.median)),
+                    cluster=str(name),
+                    p_exists=float(ev.p),
+                    t_mean=ev.mean,
+                    t_lo=ev.lo,
+                    t_hi=ev.hi,
+                )
+            )
+    clusters = []
+    for k, name in enumerate(pr.clusters):
+        members = labels == name
+        cov = pr.coverage[:, k]
+        lo, hi = credible_interval(cov, settings.interval) if S > 1 else (float(cov[0]), float(cov[0]))
+        p_surv = float(pr.p_survives[k]) if survivors is None else float(name in survivors)
+        clusters.append(
+            TransitionCluster(
+                id=name,
+                parent=outer_of(name) if "." in name else None,
+                survives=p_surv > 0.5,
+                p_survives=p_surv,
+                coverage=float(cov.mean()),
+                coverage_lo=lo,
+                coverage_hi=hi,
+                members=float(members.sum() / S),
+                demos={ids[i]: float(pr.reach[:, k, i].mean()) for i in range(len(ids))},
+                centre=np.concatenate([cand.kin[members], cand.vis[members]], axis=1).mean(axis=0).round(6).tolist(),
+            )
+        )
+    diag = {
+        "n_candidates": int(len(cand)),
+        "n_candidates_per_draw": float(len(cand) / S),
+        "n_clusters": len(pr.clusters),
+        "n_surviving": int(sum(c.survives for c in clusters)),
+    }
+    if p_cluster:
+        diag["p_cluster_mean"] = float(np.mean([p for v in p_cluster.values() for p in v]))
+    if clusterer is not None and hasattr(clusterer, "diagnostics_"):
+        diag["clusterer"] = clusterer.diagnostics_
+    return StageOutput(transitions, clusters, cand, labels, pr, diag)
