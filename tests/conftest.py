@@ -4,10 +4,24 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-import pytest
+# One BLAS thread: the models invert many tiny (d x d) matrices, and a multi-threaded OpenBLAS spends far longer
+# waking its threads than computing, catastrophically so when the cores are shared (a point-estimate fit on the
+# synthetic task goes from ~0.2 s to ~5 s on 2 busy cores). Set before numpy loads, and again through threadpoolctl
+# in case a plugin imported numpy first.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+try:
+    from threadpoolctl import threadpool_limits
+
+    _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+    _BLAS_LIMIT = None
 
 
 @pytest.fixture(autouse=True)

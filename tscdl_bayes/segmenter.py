@@ -10,6 +10,7 @@ fitted segmenter to new demonstrations without refitting (``tscdl segment``).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import inspect
 import pickle
 import time
@@ -213,7 +214,8 @@ class Segmenter:
                 raise InputError(demos.root or "demos", f"the jackknife needs at least 3 demos, got {len(demos)}",
                                  "add demos or run without --jackknife")
             t = time.perf_counter()
-            key = data_key(demos, self.settings())
+            # progress bars change nothing that a leave-one-out run computes, so they are not part of the key
+            key = data_key(demos, {k: v for k, v in self.settings().items() if k != "progress"})
             runs = run_jackknife(demos, lambda ds: self._fit_core(ds)[0], checkpoint_dir=checkpoint_dir, key=key,
                                  progress=self.progress)
             windows = jackknife_windows(demos, runs, method=self.jackknife_method, alpha4=self.alpha4,
@@ -278,6 +280,8 @@ class Segmenter:
         from tscdl_bayes.fileio import atomic_file
 
         state = {k: v for k, v in self.__dict__.items() if k not in ("posterior_", "stage_", "result_")}
+        if "space_" in state:  # keep the modality and standardisation (for transform), not the training states
+            state["space_"] = dataclasses.replace(state["space_"], states=[], ids=[])
         with atomic_file(path, "wb") as fh:
             pickle.dump({"format": 1, "class": type(self).__name__, "state": state}, fh)
         return Path(path)

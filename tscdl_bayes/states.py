@@ -188,7 +188,7 @@ def window_basis(win: Windows, basis: str = "difference") -> np.ndarray:
     """The stacked windows in the coordinates a mixture is fitted in.
 
     ``raw``: N as Algorithm 1 stacks it, (x(t+1), x(t), x(t-1)). ``difference``: the invertible linear map to
-    (x(t), x(t+1) - x(t), x(t) - x(t-1)) — the state and its step-to-step changes, in time order. A full-covariance
+    (x(t), x(t) - x(t-1), x(t+1) - x(t)) — the state and its step-to-step changes, in time order. A full-covariance
     Gaussian mixture is the same model family under any invertible linear map of its data, so this changes no
     regime the mixture can express; what it changes is what the priors, the covariance regulariser and the
     k-means initialisation see once each column is standardised: in raw coordinates every column is a position and

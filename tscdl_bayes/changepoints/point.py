@@ -25,7 +25,7 @@ class PointDPGMM(ChangepointModel):
     Parameters
     ----------
     window, window_mode : the stacked window (paper: 3, ``centred``; original code: ``forward``)
-    basis : ``difference`` (default) fits the mixture to (x(t), x(t+1)-x(t), x(t)-x(t-1)), ``raw`` to the stacked
+    basis : ``difference`` (default) fits the mixture to (x(t), x(t)-x(t-1), x(t+1)-x(t)), ``raw`` to the stacked
         states as Algorithm 1 writes them; the same model family, but see ``states.window_basis`` for why the
         priors behave far better in the difference basis. Columns are standardised in either case.
     truncation : upper bound on the number of components (the original code used mean demo length / 45)

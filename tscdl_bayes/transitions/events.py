@@ -7,9 +7,11 @@ or the jackknife hit rate), and the distribution of its time (mean, sd, central 
 contributes at most one time per event (the one nearest the event's centre), so a draw that flickers around a
 boundary still counts once.
 
-Grouping: ``kmeans`` uses m = the median number of times per draw that has any (at least 1) as the number of
-events, and 1-d k-means (quantile start, deterministic); ``dpgmm`` clusters the pooled times by a DP-GMM with
-concentration alpha4 (Algorithm 1, step 21, as the paper does for the jackknife).
+Grouping: ``kmeans`` (the default) first splits the sorted pooled times wherever consecutive times are more than
+``gap`` frames apart (so an event that only a few draws have keeps its own, small P(exists)), then splits each
+group further by 1-d k-means (quantile start, deterministic) into m events, m = the median number of the group's
+times per draw that has any; ``dpgmm`` clusters the pooled times by a DP-GMM with concentration alpha4
+(Algorithm 1, step 21, as the paper does for the jackknife).
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ import numpy as np
 from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
 
 __all__ = ["Event", "group_events", "credible_interval"]
+
+#: smallest prior sd (frames) of an event's time in the ``dpgmm`` grouping
+MIN_EVENT_SD = 1.0
 
 
 @dataclass
@@ -59,18 +64,32 @@ def _kmeans_1d(x: np.ndarray, m: int, iters: int = 50) -> np.ndarray:
     return np.unique(np.round(centres, 6))
 
 
-def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int) -> np.ndarray:
+def _gap_groups(times: np.ndarray, gap: float) -> list[np.ndarray]:
+    """Indices of ``times`` split where the sorted times jump by more than ``gap``."""
+    order = np.argsort(times, kind="stable")
+    breaks = np.flatnonzero(np.diff(times[order]) > gap) + 1
+    return np.split(order, breaks)
+
+
+def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int, gap: float) -> np.ndarray:
     if method == "kmeans":
-        counts = np.bincount(draws)
-        counts = counts[counts > 0]
-        m = max(1, int(np.round(np.median(counts))))
-        m = min(m, len(np.unique(times)))
-        return _kmeans_1d(times.astype(float), m)
+        centres = []
+        for idx in _gap_groups(times, gap):
+            counts = np.bincount(draws[idx])
+            counts = counts[counts > 0]
+            m = max(1, int(np.round(np.median(counts))))
+            m = min(m, len(np.unique(times[idx])))
+            centres.extend(_kmeans_1d(times[idx].astype(float), m).tolist())
+        return np.unique(np.round(centres, 6))
     if method == "dpgmm":
         counts = np.bincount(draws)
         trunc = int(min(len(times), max(2, 2 * counts.max() + 1)))
+        # the prior sd of an event's time is 5% of the pooled times' sd, but at least MIN_EVENT_SD frames: relative
+        # to the spread alone, one event whose times differ by a frame (21, 22, 21) is split into several
+        sd = float(np.std(times))
+        scale = max(0.05, MIN_EVENT_SD / sd) if sd > 0 else 0.05
         settings = DPGMMSettings(truncation=trunc, alpha=alpha, covariance_type="full", dof_extra=2.0,
-                                 cov_prior_scale=0.05)
+                                 cov_prior_scale=scale)
         lab, _, _ = fit_dpgmm(times[:, None].astype(float), settings, seed)
         return np.unique([times[lab == k].mean() for k in np.unique(lab)])
     raise ValueError(f"unknown event grouping method {method!r}; use kmeans or dpgmm")
@@ -85,13 +104,14 @@ def group_events(
     method: str = "kmeans",
     alpha: float = 1.0,
     seed: int = 0,
+    gap: float = 3.0,
 ) -> list[Event]:
     """Group the times of one demo (and cluster) from ``n_draws`` draws into events, in time order."""
     times = np.asarray(times, dtype=float)
     draws = np.asarray(draws, dtype=int)
     if len(times) == 0:
         return []
-    centres = _centres(times, draws, method, alpha, seed)
+    centres = _centres(times, draws, method, alpha, seed, gap)
     nearest = np.argmin(np.abs(times[:, None] - centres[None, :]), axis=1)
     events = []
     for k, c in enumerate(centres):

@@ -51,6 +51,8 @@ class StageOutput:
     labels: np.ndarray
     pruning: PruningResult
     diagnostics: dict = field(default_factory=dict)
+    #: per transition (same order as ``transitions``): (draw indices, times) of the draws that have it
+    event_draws: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 def transition_stage(
@@ -90,12 +92,14 @@ def summarise(
     keep = pr.keep if survivors is None else np.isin(labels, sorted(survivors))
     ids = space.ids
     transitions: list[Transition] = []
+    event_draws: list[tuple[np.ndarray, np.ndarray]] = []
     p_cluster: dict[str, list[float]] = {}
     for i, demo_id in enumerate(ids):
         rows = np.flatnonzero((cand.demo == i) & keep)
         if S == 1:
             for r in rows:
                 transitions.append(Transition(demo=demo_id, frame=int(cand.frame[r]), cluster=str(labels[r])))
+                event_draws.append((np.zeros(1, dtype=int), cand.frame[r : r + 1].astype(float)))
             continue
         for ev in group_events(cand.frame[rows], cand.draw[rows], S, mass=settings.interval,
                                method=settings.event_method, seed=0):
@@ -105,6 +109,7 @@ def summarise(
             labs = labels[rows[ev.index]].tolist()
             name, count = Counter(labs).most_common(1)[0]
             p_cluster.setdefault(demo_id, []).append(count / len(labs))
+            event_draws.append((ev.draws, ev.times))
             transitions.append(
                 Transition(
                     demo=demo_id,
@@ -146,4 +151,4 @@ def summarise(
         diag["p_cluster_mean"] = float(np.mean([p for v in p_cluster.values() for p in v]))
     if clusterer is not None and hasattr(clusterer, "diagnostics_"):
         diag["clusterer"] = clusterer.diagnostics_
-    return StageOutput(transitions, clusters, cand, labels, pr, diag)
+    return StageOutput(transitions, clusters, cand, labels, pr, diag, event_draws)

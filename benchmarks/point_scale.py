@@ -1,0 +1,68 @@
+"""Wall time and peak memory of the point-estimate TSC-DL fit, with and without the jackknife.
+
+Sizes: 8, 16 and 39 demos of ~1000 frames with a 38-d kinematic + 100-d visual state (synthetic, see
+_scale_data.py), modality K+Z. This is the baseline the Bayesian models are measured against
+(benchmarks/bayes_vs_point.py). Figures are measured in this run; the jackknife (N more fits) is run in full when
+it fits in --jackknife-budget seconds, otherwise the table says how many leave-one-out fits were measured and
+labels the total as projected from their mean.
+
+    python benchmarks/point_scale.py [--sizes 8 16 39] [--frames 1000] [--jackknife-budget 900]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _scale_data import scale_demos  # noqa: E402
+
+from tscdl_bayes.metrics import boundary_scores_many  # noqa: E402
+from tscdl_bayes.segmenter import TSCDL  # noqa: E402
+
+
+def measure(fn):
+    tracemalloc.start()
+    t = time.perf_counter()
+    out = fn()
+    seconds = time.perf_counter() - t
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return out, seconds, peak / 2**20
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 39])
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--modality", default="K+Z")
+    ap.add_argument("--jackknife-budget", type=float, default=900.0, help="seconds per size for leave-one-out fits")
+    args = ap.parse_args(argv)
+    print(f"point-estimate TSC-DL, modality {args.modality}, ~{args.frames} frames/demo, 38-d kinematics + 100-d visual")
+    print(f"{'demos':>5} {'frames':>7} {'fit s':>8} {'peak MB':>8} {'F1':>5} {'jackknife s':>14} {'jk peak MB':>10}")
+    for n in args.sizes:
+        demos, truth = scale_demos(n, args.frames, seed=n)
+        model = TSCDL(modality=args.modality, random_state=0)
+        result, seconds, peak = measure(lambda: model.fit(demos))
+        pf = result.predicted_frames()
+        f1 = boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1
+        # jackknife: N leave-one-out fits of the same model, within the budget
+        done, jk_time, jk_peak = 0, 0.0, 0.0
+        for i in range(n):
+            if jk_time > args.jackknife_budget:
+                break
+            _, s, p = measure(lambda: TSCDL(modality=args.modality, random_state=0).fit(demos.without(i)))
+            done, jk_time, jk_peak = done + 1, jk_time + s, max(jk_peak, p)
+        total = seconds + jk_time
+        jk = f"{total:.1f}" if done == n else f"~{seconds + jk_time / done * n:.0f} (proj., {done}/{n})"
+        print(f"{n:>5} {int(demos.n_frames.sum()):>7} {seconds:>8.1f} {peak:>8.0f} {f1:>5.2f} {jk:>14} {jk_peak:>10.0f}",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

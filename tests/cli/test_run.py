@@ -1,0 +1,306 @@
+"""``tscdl run`` and ``tscdl segment``: in-process runs of the commands and their output folders."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tscdl_bayes.cli import main
+from tscdl_bayes.data.synthetic import synthesize
+from tscdl_bayes.metrics import match_boundaries
+from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.segmenter import load_fitted
+
+TOL = 3
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _truth(path) -> dict[str, np.ndarray]:
+    """truth.csv (1-based) -> 1-based frames per demo."""
+    t = pd.read_csv(path)
+    return {d: g["frame"].to_numpy() for d, g in t.groupby("demo")}
+
+
+def _assert_matches_truth(transitions: pd.DataFrame, truth: dict[str, np.ndarray]):
+    assert set(transitions["demo"]) == set(truth)
+    for demo_id, true in truth.items():
+        pred = transitions.loc[transitions["demo"] == demo_id, "frame"].to_numpy()
+        assert len(match_boundaries(true, pred, TOL)) == len(true) == 4, (demo_id, true, pred)
+
+
+def _one_error_line(capsys, command: str) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"tscdl {command}: error: ")
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def run_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "out"
+    assert main(["run", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def jk_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("jk") / "out"
+    assert main(["run", "--out", str(out), "--jackknife", "--no-progress"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def synth_data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    assert main(["synth", str(root / "train"), "--demos", "4", "--seed", "0"]) == 0
+    assert main(["synth", str(root / "new"), "--demos", "3", "--seed", "1", "--control-noise", "0.001"]) == 0
+    assert main(["synth", str(root / "hidden_y"), "--demos", "3", "--hide-y"]) == 0
+    return root
+
+
+# -- tscdl run on the built-in task ------------------------------------------------------------------------------------
+def test_run_writes_every_output(run_out):
+    names = {p.name for p in run_out.iterdir()}
+    assert {"transitions.csv", "clusters.csv", "frames.csv", "summary.json", "segmentation.png", "result.json",
+            "fit.pkl", "synthetic"} <= names
+    assert "jackknife.csv" not in names and "checkpoints" not in names
+    assert not [n for n in names if n.startswith(".")]  # no temporary files left behind
+
+
+def test_run_transitions_match_the_truth(run_out):
+    tr = pd.read_csv(run_out / "transitions.csv")
+    assert list(tr.columns) == ["demo", "frame", "cluster"]
+    truth = _truth(run_out / "synthetic" / "truth.csv")
+    # the truth written beside the outputs is the task's (1-based)
+    task = synthesize(6, seed=0)
+    assert {d: v.tolist() for d, v in truth.items()} == {d: (v + 1).tolist() for d, v in task.truth.items()}
+    _assert_matches_truth(tr, truth)
+    assert tr["cluster"].str.fullmatch(r"K\d+").all()
+
+
+def test_run_tables(run_out):
+    task = synthesize(6, seed=0)
+    clusters = pd.read_csv(run_out / "clusters.csv")
+    assert list(clusters.columns) == ["id", "parent", "survives", "p_survives", "coverage", "coverage_lo",
+                                      "coverage_hi", "members"]
+    tr = pd.read_csv(run_out / "transitions.csv")
+    assert set(tr["cluster"]) <= set(clusters.loc[clusters["survives"], "id"])
+    frames = pd.read_csv(run_out / "frames.csv")
+    assert list(frames.columns) == ["demo", "frame", "regime", "p_transition"]
+    assert len(frames) == task.demos.n_frames.sum()
+    one = frames[frames["demo"] == "demo01"]
+    assert one["frame"].tolist() == list(range(1, 46))
+    # a point estimate's P(transition after frame f) is 0 or 1, and 1 at every reported transition (each is a raw
+    # change point: the last of a run merged within min_gap)
+    assert set(one["p_transition"].dropna()) <= {0.0, 1.0}
+    for f in tr.loc[tr["demo"] == "demo01", "frame"]:
+        assert one.loc[one["frame"] == f, "p_transition"].item() == 1.0
+    assert one["regime"].iloc[0] == -1 and one["p_transition"].isna().iloc[0]  # the window edge
+
+
+def test_run_summary(run_out):
+    summary = json.loads((run_out / "summary.json").read_text())
+    assert summary["model"] == "tscdl-point" and summary["n_demos"] == 6 and summary["seed"] == 0
+    m = summary["metrics"]
+    assert m["boundary_f1"] >= 0.9 and m["tolerance"] == 3
+    assert {"boundary_precision", "boundary_recall", "frame_nmi", "transition_state_nmi"} <= set(m)
+    assert summary["data"]["source"] == "built-in synthetic task" and summary["data"]["condition"] == "noise-free"
+    assert summary["settings"]["changepoints"]["class"] == "PointDPGMM"
+    assert set(summary["files"]) >= {"transitions.csv", "fit.pkl", "segmentation.png", "summary.json"}
+    assert summary["per_demo"]["demo01"]["n_frames"] == 45 and len(summary["per_demo"]["demo01"]["transitions"]) == 4
+    assert summary["run_time_s"] > 0
+
+
+def test_run_png_result_and_fit(run_out):
+    assert (run_out / "segmentation.png").read_bytes()[:8] == PNG
+    import matplotlib.image
+
+    img = matplotlib.image.imread(run_out / "segmentation.png")
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    result = SegmentationResult.load(run_out / "result.json")
+    tr = pd.read_csv(run_out / "transitions.csv")
+    assert result.to_frame()[["demo", "frame", "cluster"]].equals(tr)
+    seg = load_fitted(run_out)
+    assert seg.model_name == "tscdl-point" and seg.columns_ == ("x", "y")
+
+
+def test_run_is_reproducible(run_out, tmp_path):
+    out = tmp_path / "again"
+    assert main(["run", "--out", str(out), "--seed", "0"]) == 0
+    for name in ("transitions.csv", "clusters.csv", "frames.csv"):
+        assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
+
+
+def test_run_into_an_existing_folder(run_out, tmp_path):
+    out = tmp_path / "existing"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6"]) == 0
+    assert (out / "keep.txt").read_text() == "mine"
+    assert json.loads((out / "summary.json").read_text())["settings"]["rho"] == 0.6
+
+
+def test_run_prints_a_report(tmp_path, capsys):
+    assert main(["run", "--out", str(tmp_path / "o"), "--synthetic-demos", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "tscdl-point: 3 demos" in text and "boundary F1" in text and "wrote" in text
+
+
+# -- jackknife ---------------------------------------------------------------------------------------------------------
+def test_run_jackknife(jk_out, run_out):
+    tr = pd.read_csv(jk_out / "transitions.csv")
+    assert list(tr.columns) == ["demo", "frame", "cluster", "jk_mean", "jk_sd", "jk_hit"]
+    assert tr[["jk_mean", "jk_sd", "jk_hit"]].notna().all().all()
+    assert (abs(tr["jk_mean"] - tr["frame"]) <= TOL).all()  # both 1-based
+    assert tr[["demo", "frame", "cluster"]].equals(pd.read_csv(run_out / "transitions.csv"))
+    jk = pd.read_csv(jk_out / "jackknife.csv")
+    assert list(jk.columns) == ["demo", "mean", "sd", "lo", "hi", "hit", "n_runs"]
+    assert (jk["n_runs"] == 5).all()
+    truth = _truth(jk_out / "synthetic" / "truth.csv")
+    for demo_id, true in truth.items():
+        means = jk.loc[jk["demo"] == demo_id, "mean"].to_numpy()
+        assert all(np.min(np.abs(means - t)) <= TOL for t in true), (demo_id, means)
+    ckpts = sorted(p.name for p in (jk_out / "checkpoints").iterdir())
+    assert ckpts == [f"loo-{i:03d}.json" for i in range(6)]
+    assert "jackknife.csv" in json.loads((jk_out / "summary.json").read_text())["files"]
+
+
+def test_run_jackknife_again_reuses_the_checkpoints(jk_out, monkeypatch):
+    import tscdl_bayes.segmenter as segmenter
+
+    calls = []
+    original = segmenter.Segmenter._fit_core
+
+    def counting(self, demos):
+        calls.append(len(demos))
+        return original(self, demos)
+
+    before = (jk_out / "jackknife.csv").read_bytes()
+    monkeypatch.setattr(segmenter.Segmenter, "_fit_core", counting)
+    assert main(["run", "--out", str(jk_out), "--jackknife", "--no-progress"]) == 0
+    assert calls == [6]  # the main fit; every leave-one-out run came from OUT/checkpoints
+    assert (jk_out / "jackknife.csv").read_bytes() == before
+
+
+# -- tscdl run DATA, tscdl segment -------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def data_run(synth_data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("datarun") / "out"
+    assert main(["run", str(synth_data / "train"), "--out", str(out)]) == 0
+    return out
+
+
+def test_run_on_a_demo_folder(data_run, synth_data):
+    tr = pd.read_csv(data_run / "transitions.csv")
+    _assert_matches_truth(tr, _truth(synth_data / "train" / "truth.csv"))
+    summary = json.loads((data_run / "summary.json").read_text())
+    assert summary["data"]["source"] == str(synth_data / "train") and summary["data"]["format"] == "folder"
+    assert summary["n_demos"] == 4 and summary["metrics"]["boundary_f1"] >= 0.9  # scored against the labels
+    assert not (data_run / "synthetic").exists()
+
+
+def test_segment_new_data(data_run, synth_data, tmp_path):
+    out = tmp_path / "seg"
+    assert main(["segment", str(synth_data / "new"), "--fit", str(data_run), "--out", str(out)]) == 0
+    tr = pd.read_csv(out / "transitions.csv")
+    assert list(tr.columns) == ["demo", "frame", "cluster"]
+    _assert_matches_truth(tr, _truth(synth_data / "new" / "truth.csv"))
+    fitted = set(pd.read_csv(data_run / "clusters.csv").query("survives")["id"])
+    assert set(tr["cluster"]) <= fitted
+    names = {p.name for p in out.iterdir()}
+    assert {"transitions.csv", "frames.csv", "summary.json", "segmentation.png", "result.json"} <= names
+    assert "fit.pkl" not in names
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["data"]["fit"] == str(data_run) and summary["metrics"]["boundary_f1"] >= 0.9
+
+
+def test_segment_refuses_other_columns(data_run, synth_data, tmp_path, capsys):
+    out = tmp_path / "seg"
+    assert main(["segment", str(synth_data / "hidden_y"), "--fit", str(data_run), "--out", str(out)]) == 2
+    line = _one_error_line(capsys, "segment")
+    assert "kinematic columns" in line and "'y'" in line
+    assert not out.exists()
+
+
+def test_segment_without_a_fit(synth_data, tmp_path, capsys):
+    out = tmp_path / "seg"
+    assert main(["segment", str(synth_data / "new"), "--fit", str(tmp_path), "--out", str(out)]) == 2
+    assert "no saved fit" in _one_error_line(capsys, "segment")
+    assert not out.exists()
+
+
+# -- bad input ---------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["{tmp}/no_such_folder"], "not found"),
+        (["--model", "no-such-model"], "tscdl-point"),
+        (["--set", "pruning.bogus=1"], "pruning.bogus"),
+        (["--set", "nonsense"], "section.key=value"),
+        (["--set", "pruning.rho=high"], "pruning.rho"),
+        (["--modality", "Z"], "visual features"),
+        (["--synthetic-demos", "2"], "--synthetic-demos"),
+        (["--draws", "0"], "--draws"),
+    ],
+)
+def test_run_bad_input(args, needle, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["run", *[a.replace("{tmp}", str(tmp_path)) for a in args], "--out", str(out)]
+    assert main(argv) == 2
+    assert needle in _one_error_line(capsys, "run")
+    assert not out.exists()
+
+
+def test_run_out_is_a_file(tmp_path, capsys):
+    out = tmp_path / "file.txt"
+    out.write_text("precious")
+    assert main(["run", "--out", str(out)]) == 2
+    assert "not a folder" in _one_error_line(capsys, "run")
+    assert out.read_text() == "precious"
+
+
+def test_run_out_is_the_data_folder(synth_data, capsys):
+    before = sorted(p.name for p in (synth_data / "new").iterdir())
+    assert main(["run", str(synth_data / "new"), "--out", str(synth_data / "new")]) == 2
+    assert "data folder" in _one_error_line(capsys, "run")
+    assert sorted(p.name for p in (synth_data / "new").iterdir()) == before
+
+
+def test_run_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--out", str(tmp_path / "o"), "--modality", "XY"])
+    assert exc.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+# -- help --------------------------------------------------------------------------------------------------------------
+def test_run_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for needle in ("--model", "--out", "--jackknife", "--seed", "--set", "--modality", "--synthetic", "tscdl-point",
+                   "transitions.csv", "1-based"):
+        assert needle in text
+
+
+def test_segment_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["segment", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "--fit" in text and "NEWDATA" in text
+
+
+def test_top_level_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for command in ("synth", "describe", "run", "segment"):
+        assert command in text
