@@ -19,7 +19,7 @@ def test_synth_writes_a_demo_folder(tmp_path, capsys):
     assert str(out) in text
     truth = (out / "truth.csv").read_text().splitlines()
     assert truth[0] == "demo,frame" and len(truth) == 1 + 3 * 4
-    assert truth[1:5] == ["demo01,12", "demo01,22", "demo01,31", "demo01,41"]
+    assert truth[1:5] == ["demo01,12", "demo01,22", "demo01,31", "demo01,40"]
     meta = json.loads((out / "synth.json").read_text())
     assert meta["n_demos"] == 3 and meta["sensor_noise"] == 0.25 and meta["seed"] == 2
     assert sorted(p.name for p in (out / "kinematics").iterdir()) == ["demo01.csv", "demo02.csv", "demo03.csv"]

@@ -25,8 +25,9 @@ def _reach_frames(dist: float) -> int:
 def test_noise_free_lengths_and_truth_by_hand():
     # Reach lengths: |(3,10)-(1,1)| = sqrt(85) = 9.22 -> 10 steps; |(5,2)-(3,10)| = sqrt(68) = 8.25 -> 9;
     # |(7,9)-(5,2)| = sqrt(53) = 7.28 -> 8; |(10,1)-(7,9)| = sqrt(73) = 8.54 -> 9. Each reach adds its steps + 1 dwell.
-    # Frames: start 1 + (11 + 10 + 9 + 10) + hold 4 = 45. Last frame of each reach (the dwell):
-    # 0 + 11 = 11, 11 + 10 = 21, 21 + 9 = 30, 30 + 10 = 40.
+    # Frames: start 1 + (11 + 10 + 9 + 10) + hold 4 = 45. Last frame of each reach (the dwell on targets 2-4):
+    # 0 + 11 = 11, 11 + 10 = 21, 21 + 9 = 30; the last reach ends on its landing frame 30 + 9 = 39 (its dwell at 40
+    # is the first frame of the hold).
     task = synthesize()
     assert len(task.demos) == 5
     assert task.demos.ids == ["demo01", "demo02", "demo03", "demo04", "demo05"]
@@ -34,7 +35,7 @@ def test_noise_free_lengths_and_truth_by_hand():
         assert d.n_frames == 45
         assert d.columns == ("x", "y")
         assert d.rate_hz == 10.0
-        np.testing.assert_array_equal(task.truth[d.id], [11, 21, 30, 40])
+        np.testing.assert_array_equal(task.truth[d.id], [11, 21, 30, 39])
     expected = [_reach_frames(np.linalg.norm(TARGETS[k + 1] - TARGETS[k])) for k in range(4)]
     assert expected == [11, 10, 9, 10]
     assert task.videos is None
@@ -65,15 +66,19 @@ def test_labels_consistent_with_truth():
         np.testing.assert_array_equal(d.label_boundaries(), truth)
         for k, t in enumerate(truth, start=1):
             assert d.labels[t] == str(k) and d.labels[t + 1] == str(k + 1)
-        assert d.n_frames - 1 - truth[-1] == 4  # the hold
-        # the transition frame is the dwell: robot on target k+1 at the landing and the dwell frames
+        assert d.n_frames - 1 - truth[-1] == 5  # the final dwell + the 4-frame hold
+        # transitions 1-3 are the dwell (robot on target k+1 at the landing and the dwell frames, then moving);
+        # transition 4 is the landing on target 5 (then still for good)
         pos = task.positions[d.id]
         for k, t in enumerate(truth, start=1):
             np.testing.assert_array_equal(pos[t], task.targets[d.id][k])
-            np.testing.assert_array_equal(pos[t - 1], task.targets[d.id][k])
             if k < 4:
+                np.testing.assert_array_equal(pos[t - 1], task.targets[d.id][k])
                 assert np.linalg.norm(pos[t + 1] - pos[t]) > 0  # the next reach starts moving
-            assert np.linalg.norm(pos[t - 2] - pos[t]) > 0  # before landing it was elsewhere
+                assert np.linalg.norm(pos[t - 2] - pos[t]) > 0  # before landing it was elsewhere
+            else:
+                assert np.linalg.norm(pos[t - 1] - pos[t]) > 0  # t is the landing
+                np.testing.assert_array_equal(pos[t:], np.repeat(pos[t][None], d.n_frames - t, axis=0))
 
 
 def test_steps_have_length_one_except_landing_and_still_frames():
@@ -276,7 +281,7 @@ def test_write_round_trips_through_load_demos(tmp_path):
     assert out == tmp_path / "synth"
     truth = (out / "truth.csv").read_text().splitlines()
     assert truth[0] == "demo,frame"
-    assert truth[1:5] == ["demo01,12", "demo01,22", "demo01,31", "demo01,41"]  # 1-based
+    assert truth[1:5] == ["demo01,12", "demo01,22", "demo01,31", "demo01,40"]  # 1-based
     assert len(truth) == 1 + 3 * 4
     meta = json.loads((out / "synth.json").read_text())
     assert meta["sensor_noise"] == 0.25 and meta["n_demos"] == 3

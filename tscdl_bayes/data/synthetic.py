@@ -8,8 +8,10 @@ and is observable. That gives four linear segments per demonstration and four tr
 
 Per-frame labels are the segment index: ``"1"``..``"4"`` for the four reaches (the landing and the dwell frame belong
 to the reach that got there), ``"5"`` for the final hold. The true transition states, in the paper's sense (Section
-III-A: the last state before the dynamical regime changes, A(t) != A(t+1)), are the last frames of segments 1..4,
-i.e. the dwell frames on targets 2..5.
+III-A: the last state before the dynamical regime changes, A(t) != A(t+1)), are the last frames of segments 1..4:
+the dwell frames on targets 2..4, after which the robot moves off in a new direction, and the landing frame on
+target 5, after which it never moves again (its dwell is the first frame of the hold: no dynamics can tell a dwell
+followed by stillness from stillness, so the reach regime ends at the landing).
 
 The paper's four conditions (Fig. 4 (B), (C)) are
 
@@ -178,7 +180,8 @@ def simulate_path(
     -------
     positions : (T, 2) float array
     segments : (T,) int array
-        1..K-1 for the K-1 reaches (landing and dwell included), K for the final hold.
+        1..K-1 for the K-1 reaches (landing and dwell included), K for the final hold (which starts with the last
+        target's dwell frame: the last reach ends on its landing frame).
     """
     targets = np.asarray(targets, dtype=float)
     if targets.ndim != 2 or targets.shape[1] != 2 or len(targets) < 2:
@@ -208,8 +211,11 @@ def simulate_path(
             )
         positions.append(pos.copy())  # landing frame
         segments.append(seg)
-        positions.append(pos.copy())  # dwell frame: the transition state of this segment
-        segments.append(seg)
+        # dwell frame: the transition state of this segment -- except after the last target, where the dwell is
+        # the first frame of the hold (nothing moves again, so no dynamics can tell the two apart and the reach
+        # regime ends at the landing)
+        positions.append(pos.copy())
+        segments.append(seg if seg < len(targets) - 1 else len(targets))
     for _ in range(hold):
         positions.append(pos.copy())
         segments.append(len(targets))
