@@ -47,11 +47,8 @@ def _space(frames: int, dim: int, seed: int = 0):
 def _ms_per_step(model: SLDS, space, steps: int) -> float:
     """Time ``steps`` SVI steps from the model's own initialisation (what fit() runs, minus the convergence check)."""
     pyro.clear_param_store()
-    init = model._initial(space, 0)
     dt = model._torch_dtype()
-    for name, value in model._guide_init(init).items():
-        constraint = pyro.distributions.constraints.positive if name in model._POSITIVE else pyro.distributions.constraints.real
-        pyro.param(name, torch.as_tensor(value, dtype=dt), constraint=constraint)
+    model._register_params(model._initial(space, 0), dt)
     data = Steps.of(space, dt)
     svi = SVI(model._model, model._guide, ClippedAdam({"lr": model.lr}), TraceMeanField_ELBO())
     for _ in range(3):  # warm-up
@@ -60,6 +57,7 @@ def _ms_per_step(model: SLDS, space, steps: int) -> float:
     for _ in range(steps):
         svi.step(data.x_prev, data.x_next, data.mask)
     pyro.clear_param_store()
+    del model._ref
     return 1000.0 * (time.perf_counter() - start) / steps
 
 
@@ -92,26 +90,40 @@ def _row(frames: int, dim: int, args) -> dict:
     }
 
 
-def _print(rows: list[dict]) -> None:
-    head = (
-        f"{'frames':>7} {'demos':>5} {'d':>4} | {'ms/step':>8} {'us/frame-step':>13} {'steps':>5} {'conv':>4} "
-        f"{'SLDS fit s':>10} | {'DP-GMM s':>8} {'EM it':>5} | {'SLDS/DPGMM':>10}"
+_HEAD = (
+    f"{'frames':>7} {'demos':>5} {'d':>4} | {'ms/step':>8} {'us/frame-step':>13} {'steps':>5} {'conv':>4} "
+    f"{'SLDS fit s':>10} | {'DP-GMM s':>8} {'EM it':>5} | {'SLDS/DPGMM':>10}"
+)
+
+
+def _print_head() -> None:
+    print(_HEAD)
+    print("-" * len(_HEAD), flush=True)
+
+
+def _print_row(r: dict) -> None:
+    print(
+        f"{r['frames']:>7} {r['demos']:>5} {r['dim']:>4} | {r['ms_step']:>8.1f} {r['us_frame_step']:>13.2f} "
+        f"{r['steps']:>5} {'yes' if r['converged'] else 'no':>4} {r['slds_fit']:>10.1f} | {r['dpgmm_fit']:>8.1f} "
+        f"{str(r['dpgmm_iter']):>5} | {r['ratio']:>10.2f}",
+        flush=True,
     )
-    print(head)
-    print("-" * len(head))
-    for r in rows:
-        print(
-            f"{r['frames']:>7} {r['demos']:>5} {r['dim']:>4} | {r['ms_step']:>8.1f} {r['us_frame_step']:>13.2f} "
-            f"{r['steps']:>5} {'yes' if r['converged'] else 'no':>4} {r['slds_fit']:>10.1f} | {r['dpgmm_fit']:>8.1f} "
-            f"{str(r['dpgmm_iter']):>5} | {r['ratio']:>10.2f}"
-        )
+
+
+def _sweep(configs) -> list[dict]:
+    _print_head()
+    rows = []
+    for frames, dim, args in configs:
+        rows.append(_row(frames, dim, args))
+        _print_row(rows[-1])
+    return rows
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two small configurations only")
-    parser.add_argument("--timed-steps", type=int, default=30, help="SVI steps timed per configuration")
-    parser.add_argument("--max-steps", type=int, default=300, help="SVI step limit of each whole fit")
+    parser.add_argument("--timed-steps", type=int, default=20, help="SVI steps timed per configuration")
+    parser.add_argument("--max-steps", type=int, default=1000, help="SVI step limit of each whole fit (the default)")
     parser.add_argument("--dpgmm-iter", type=int, default=100, help="EM iteration cap of the DP-GMM")
     parser.add_argument(
         "--threads", type=int, default=1,
@@ -131,11 +143,13 @@ def main(argv=None) -> None:
         args.timed_steps, args.max_steps = 10, 120
     else:
         frame_grid, dim_grid, dim_frames = [1000, 2500, 5000, 10000, 20000, 40000], [4, 16, 64, 138], 1000
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; SLDS K=10 diag noise float32; "
-          f"DP-GMM truncation 20 full covariance, <= {args.dpgmm_iter} EM iterations")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} thread(s); SLDS K=10, diag noise, float32, 1 restart, "
+        f"<= {args.max_steps} steps; DP-GMM truncation 20, full covariance, <= {args.dpgmm_iter} EM iterations",
+        flush=True,
+    )
     print("\nFrames (d = 4):")
-    rows = [_row(f, 4, args) for f in frame_grid]
-    _print(rows)
+    rows = _sweep([(f, 4, args) for f in frame_grid])
     frames = np.array([r["frames"] for r in rows], dtype=float)
     ms = np.array([r["ms_step"] for r in rows])
     slope = np.polyfit(np.log(frames), np.log(ms), 1)[0]
@@ -144,7 +158,7 @@ def main(argv=None) -> None:
     print(f"log-log slope of ms/step against frames: {slope:.2f} overall, {slope_big:.2f} from 5k frames "
           "(1 = linear; below 1 at small sizes, where per-step overhead dominates)")
     print(f"\nState dimension ({dim_frames} frames):")
-    _print([_row(dim_frames, d, args) for d in dim_grid])
+    _sweep([(dim_frames, d, args) for d in dim_grid])
 
 
 if __name__ == "__main__":

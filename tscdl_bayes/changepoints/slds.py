@@ -1,0 +1,610 @@
+"""A switching linear dynamical system with a sticky HDP-HMM prior, fitted in Pyro (paper Section III-A, made explicit).
+
+The paper defines transitions through a switched linear system x(t+1) = A_i x(t) + W(t) and finds them with a DP-GMM
+over stacked windows (Moldovan's duality). This model writes the SLDS down and sums the regime sequence out exactly::
+
+    beta ~ GEM(gamma), truncated at K            stick-breaking weights of the regimes (weak-limit HDP)
+    pi0 ~ Dir(alpha beta)                         regime "before" the first step (Pyro's DiscreteHMM convention)
+    P_k ~ Dir(alpha beta + kappa e_k)             sticky transition rows, k = 1..K; P is ordered (old, new)
+    A_k ~ N(I, a_scale^2)   b_k ~ N(0, b_scale^2)   element-wise: slow dynamics by default
+    sd_k ~ LogNormal(log noise_scale, noise_spread)  per dimension; Q_k = diag(sd_k^2 + floor^2) [+ W_k W_k']
+    W_k ~ N(0, factor_scale^2)                    (d x r) low-rank noise factors, when noise="lowrank"
+
+    z_0 ~ Cat(pi0 P),  z_{t+1} ~ Cat(P_{z_t})     one chain law shared by all demos
+    x(t+1) | x(t), z_t = k  ~  N(A_k x(t) + b_k, Q_k)          t = 0..T-2, each demo
+
+      z_0 ----> z_1 ----> z_2 ---->  ...
+       |         |         |
+    x(0) -> x(1) ---> x(2) ---> x(3) ...        (z_t drives the step x(t) -> x(t+1))
+
+The chain is marginalised by ``pyro.distributions.DiscreteHMM`` (time-varying emissions of batch shape
+(demo, T-1, K); demos of different lengths are padded and the padded steps masked out of the emissions, which leaves
+the marginal likelihood unchanged). The globals are fitted by SVI with a mean-field guide (TraceMeanField_ELBO:
+analytic KL terms), started from k-means + per-cluster least squares + sticky hard EM + evidence merges
+(:mod:`tscdl_bayes.changepoints.slds_init`), with restarts and a decaying learning rate
+(:mod:`tscdl_bayes.inference.svi`); the guide's Gaussian locations are learned in whitened units around that start
+(one Adam step moves each by about ``lr`` posterior sds, whatever the data size or dimension). Or, for small problems,
+by NUTS (``inference="nuts"``), started at the same point, to validate the SVI posterior.
+
+Frame convention. Step j of a demo is x(j) -> x(j+1), driven by z_j. It is attributed to frame j+1, the state it
+produces, so a demo of T frames yields ``frames = 1..T-1`` and ``paths[:, j] = z_j``. A change between positions j and
+j+1 (z_j != z_{j+1}) then has transition state x(frames[j]) = x(j+1): the last state produced by the old regime and
+the first the new regime acts on. With A(t) the matrix that produced x(t), that is the state with A(t) != A(t+1), the
+paper's "last state before the regime changes" (III-A). It is also the frame the synthetic tasks call the truth
+(:mod:`tscdl_bayes.data.synthetic`: the dwell frame on a target, last frame of a reach;
+:mod:`tscdl_bayes.data.synthetic_slds`: last frame labelled with the old regime). Attributing step j to frame j
+instead would put every transition state one frame early. Frame 0 gets no regime (no step produces it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+import pyro
+import pyro.distributions as dist
+import torch
+from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
+from pyro.infer.autoguide.initialization import init_to_value
+
+from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.changepoints.slds_init import RegimeInit, initial_regimes
+from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
+from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
+from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
+from tscdl_bayes.states import StateSpace, stack_windows
+
+__all__ = ["SLDS", "Steps", "slds_emission", "first_step_logits"]
+
+_TINY = 1e-30
+
+
+def _safe_log(p: torch.Tensor) -> torch.Tensor:
+    return p.clamp_min(_TINY).log()
+
+
+def first_step_logits(pi0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
+    """log p(z_0) = log(pi0 P): (..., K), (..., K, K) -> (..., K) (DiscreteHMM's initial state is one step earlier)."""
+    return torch.logsumexp(_safe_log(pi0).unsqueeze(-1) + _safe_log(P), dim=-2)
+
+
+def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3) -> dist.TorchDistribution:
+    """The per-step, per-regime law of x(t+1) given x(t).
+
+    x_prev : (D, T, d) states x(t); A : (..., K, d, d); b, sd : (..., K, d); W : (..., K, d, r) or None.
+    Returns a distribution of batch shape (..., D, T, K) and event shape (d,): N(A_k x(t) + b_k, Q_k),
+    Q_k = diag(sd_k^2 + floor^2) (+ W_k W_k'). Its ``log_prob(x_next.unsqueeze(-2))`` is the (..., D, T, K) table
+    of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume.
+    """
+    D, T, d = x_prev.shape
+    lead = A.shape[:-3]
+    loc = torch.einsum("...kij,nj->...nki", A, x_prev.reshape(D * T, d)) + b.unsqueeze(-3)
+    loc = loc.reshape(lead + (D, T) + loc.shape[-2:])
+    var = sd**2 + floor**2
+    pad = (1, 1)  # broadcast the regime parameters over (D, T)
+    var = var.reshape(lead + pad + var.shape[-2:])
+    if W is None:
+        return dist.Normal(loc, var.sqrt()).to_event(1)
+    W = W.reshape(lead + pad + W.shape[-3:])
+    return dist.LowRankMultivariateNormal(loc, W, var)
+
+
+class Steps(NamedTuple):
+    """The steps of every demo, padded: x_prev = x(t), x_next = x(t+1), (D, Tm, d); mask (D, Tm); lengths (D,)."""
+
+    x_prev: torch.Tensor
+    x_next: torch.Tensor
+    mask: torch.Tensor
+    lengths: np.ndarray
+
+    @classmethod
+    def of(cls, space: StateSpace, dtype=torch.float64) -> "Steps":
+        n = np.array([len(x) - 1 for x in space.states])
+        D, Tm, d = len(n), int(n.max()), space.dim
+        x_prev = torch.zeros(D, Tm, d, dtype=dtype)
+        x_next = torch.zeros(D, Tm, d, dtype=dtype)
+        mask = torch.zeros(D, Tm, dtype=torch.bool)
+        for i, x in enumerate(space.states):
+            xt = torch.as_tensor(x, dtype=dtype)
+            x_prev[i, : n[i]] = xt[:-1]
+            x_next[i, : n[i]] = xt[1:]
+            mask[i, : n[i]] = True
+        return cls(x_prev, x_next, mask, n)
+
+
+class SLDS(ChangepointModel):
+    """Sticky HDP-HMM switching linear dynamical system (module docstring) behind the change-point contract.
+
+    Parameters
+    ----------
+    n_regimes : K, the truncation of the stick-breaking prior (regimes actually used are learned)
+    noise : ``"diag"`` (Q_k diagonal) or ``"lowrank"`` (diagonal plus ``noise_rank`` factors)
+    noise_rank : r, the number of low-rank factors
+    gamma : GEM concentration of the regime weights beta (smaller: fewer regimes)
+    alpha : concentration of the transition rows around beta
+    kappa : self-transition bonus of the sticky prior (pseudo-counts on P_kk)
+    a_scale, b_scale : prior sd of the entries of A_k - I and of b_k (states are standardised)
+    noise_scale, noise_spread : LogNormal prior of the per-dimension noise sd (median, log-sd)
+    noise_floor : sd added in quadrature to every noise sd (exact, noise-free data would otherwise diverge)
+    factor_scale : prior sd of the low-rank noise factors
+    inference : ``"svi"`` or ``"nuts"`` (small problems; validates the SVI posterior)
+    num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
+    restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
+    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``slds_init``)
+    nuts_samples, nuts_warmup, nuts_max_tree_depth : NUTS settings
+    dtype : ``"float32"`` (SVI speed) or ``"float64"``; posteriors are always computed in float64
+    progress : show progress bars (None: when interactive)
+    random_state : seed of the fit
+
+    Fitted attributes: ``params_`` (variational parameters, SVI; None after NUTS) or ``samples_`` (NUTS draws;
+    None after SVI), ``init_`` (the RegimeInit the kept fit started from), ``dim_``, ``diagnostics_``.
+    """
+
+    name = "slds"
+
+    def __init__(
+        self,
+        *,
+        n_regimes: int = 10,
+        noise: str = "diag",
+        noise_rank: int = 2,
+        gamma: float = 2.0,
+        alpha: float = 5.0,
+        kappa: float = 50.0,
+        a_scale: float = 0.05,
+        b_scale: float = 1.0,
+        noise_scale: float = 0.1,
+        noise_spread: float = 1.5,
+        noise_floor: float = 1e-3,
+        factor_scale: float = 0.1,
+        inference: str = "svi",
+        num_steps: int = 1000,
+        lr: float = 0.05,
+        lr_final: float = 0.005,
+        min_steps: int = 200,
+        rtol: float = 1e-4,
+        restarts: int = 3,
+        init_dwell: float = 10.0,
+        init_em_iters: int = 5,
+        init_merge: bool = True,
+        nuts_samples: int = 200,
+        nuts_warmup: int = 200,
+        nuts_max_tree_depth: int = 8,
+        dtype: str = "float32",
+        progress: bool | None = None,
+        random_state: int | None = 0,
+    ):
+        self.n_regimes = n_regimes
+        self.noise = noise
+        self.noise_rank = noise_rank
+        self.gamma = gamma
+        self.alpha = alpha
+        self.kappa = kappa
+        self.a_scale = a_scale
+        self.b_scale = b_scale
+        self.noise_scale = noise_scale
+        self.noise_spread = noise_spread
+        self.noise_floor = noise_floor
+        self.factor_scale = factor_scale
+        self.inference = inference
+        self.num_steps = num_steps
+        self.lr = lr
+        self.lr_final = lr_final
+        self.min_steps = min_steps
+        self.rtol = rtol
+        self.restarts = restarts
+        self.init_dwell = init_dwell
+        self.init_em_iters = init_em_iters
+        self.init_merge = init_merge
+        self.nuts_samples = nuts_samples
+        self.nuts_warmup = nuts_warmup
+        self.nuts_max_tree_depth = nuts_max_tree_depth
+        self.dtype = dtype
+        self.progress = progress
+        self.random_state = random_state
+
+    # -- the model --------------------------------------------------------------------------------------------------
+    @property
+    def _rank(self) -> int:
+        if self.noise == "diag":
+            return 0
+        if self.noise == "lowrank":
+            return int(self.noise_rank)
+        raise ValueError(f"noise must be 'diag' or 'lowrank', got {self.noise!r}")
+
+    def _model(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
+        K, r = self.n_regimes, self._rank
+        D, _, d = x_prev.shape
+        dt = x_prev.dtype
+        with pyro.plate("sticks", K - 1):
+            v = pyro.sample("v", dist.Beta(torch.ones((), dtype=dt), torch.tensor(float(self.gamma), dtype=dt)))
+        base = (self.alpha * stick_breaking(v)).clamp_min(1e-4)
+        pi0 = pyro.sample("pi0", dist.Dirichlet(base))
+        with pyro.plate("regimes", K):
+            P = pyro.sample("P", dist.Dirichlet(base + self.kappa * torch.eye(K, dtype=dt)))
+            A = pyro.sample("A", dist.Normal(torch.eye(d, dtype=dt), self.a_scale).to_event(2))
+            b = pyro.sample("b", dist.Normal(torch.zeros(d, dtype=dt), self.b_scale).to_event(1))
+            loc = torch.full((d,), math.log(self.noise_scale), dtype=dt)
+            sd = pyro.sample("sd", dist.LogNormal(loc, self.noise_spread).to_event(1))
+            W = None
+            if r:
+                W = pyro.sample("W", dist.Normal(torch.zeros(d, r, dtype=dt), self.factor_scale).to_event(2))
+        obs = slds_emission(x_prev, A, b, sd, W, self.noise_floor).mask(mask.unsqueeze(-1))
+        with pyro.plate("demos", D):
+            pyro.sample("x", dist.DiscreteHMM(_safe_log(pi0), _safe_log(P), obs), obs=x_next)
+
+    def _guide(self, x_prev, x_next, mask):
+        K = self.n_regimes
+        with pyro.plate("sticks", K - 1):
+            pyro.sample("v", dist.Beta(pyro.param("v_c1"), pyro.param("v_c0")))
+        pyro.sample("pi0", dist.Dirichlet(pyro.param("pi0_conc")))
+        with pyro.plate("regimes", K):
+            pyro.sample("P", dist.Dirichlet(pyro.param("P_conc")))
+            pyro.sample("A", dist.Normal(self._loc("A"), pyro.param("A_scale")).to_event(2))
+            pyro.sample("b", dist.Normal(self._loc("b"), pyro.param("b_scale")).to_event(1))
+            pyro.sample("sd", dist.LogNormal(self._loc("sd"), pyro.param("sd_scale")).to_event(1))
+            if self._rank:
+                pyro.sample("W", dist.Normal(self._loc("W"), pyro.param("W_scale")).to_event(2))
+
+    # The Gaussian locations are learned in whitened units around the initialisation, loc = loc0 + scale0 * shift
+    # (scale0: the initial guide scale, about one posterior sd), so that one Adam step moves every location by about
+    # ``lr`` posterior sds whatever the data size, dimension or units; the fitted ``params_`` hold plain locations.
+    _WHITENED = ("A", "b", "sd", "W")
+
+    def _loc(self, site: str) -> torch.Tensor:
+        loc0, scale0 = self._ref[site]
+        return loc0 + scale0 * pyro.param(f"{site}_shift")
+
+    def _register_params(self, init: RegimeInit, dtype) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Put the initial variational parameters in Pyro's param store; return the whitening references."""
+        values = self._guide_init(init)
+        ref = {}
+        for site in self._WHITENED:
+            if f"{site}_loc" in values:
+                loc0 = torch.as_tensor(values.pop(f"{site}_loc"), dtype=dtype)
+                ref[site] = (loc0, torch.as_tensor(values[f"{site}_scale"], dtype=dtype))
+                pyro.param(f"{site}_shift", torch.zeros_like(loc0))
+        for name, value in values.items():
+            constraint = dist.constraints.positive if name in self._POSITIVE else dist.constraints.real
+            pyro.param(name, torch.as_tensor(value, dtype=dtype), constraint=constraint)
+        self._ref = ref
+        return ref
+
+    @staticmethod
+    def _unwhiten(params: dict[str, torch.Tensor], ref) -> dict[str, torch.Tensor]:
+        out = {k: v.detach().to(torch.float64).clone() for k, v in params.items() if not k.endswith("_shift")}
+        for site, (loc0, scale0) in ref.items():
+            out[f"{site}_loc"] = (loc0 + scale0 * params[f"{site}_shift"]).detach().to(torch.float64)
+        return out
+
+    # -- initialisation ---------------------------------------------------------------------------------------------
+    def _initial(self, space: StateSpace, seed: int) -> RegimeInit:
+        win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
+        bounds = []
+        for i in range(len(space.states)):
+            rows = win.rows(i)
+            bounds.append((int(rows[0]), int(rows[-1]) + 1))
+        return initial_regimes(
+            win.X,
+            bounds,
+            space.dim,
+            n_regimes=self.n_regimes,
+            a_scale=self.a_scale,
+            b_scale=self.b_scale,
+            noise_floor=self.noise_floor,
+            noise_rank=self._rank,
+            dwell=self.init_dwell,
+            em_iters=self.init_em_iters,
+            merge=self.init_merge,
+            seed=seed,
+        )
+
+    def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:
+        """Variational parameters at the initial regimes; unused regimes at their prior."""
+        K, d = init.A.shape[:2]
+        first, trans, usage = init.counts(K)
+        entries = first + trans.sum(0) - np.diag(trans) + init.used  # how often each regime is entered
+        later = np.cumsum(entries[::-1])[::-1]
+        v_c1 = 1.0 + entries[:-1]
+        v_c0 = self.gamma + later[1:]
+        beta = stick_breaking(torch.as_tensor(v_c1 / (v_c1 + v_c0))).numpy()
+        base = np.maximum(self.alpha * beta, 1e-4)
+        used = init.used
+        n = np.maximum(usage, 1.0)
+        out = {
+            "v_c1": v_c1,
+            "v_c0": v_c0,
+            "pi0_conc": base + first,
+            "P_conc": base[None, :] + self.kappa * np.eye(K) + trans,
+            "A_loc": init.A,
+            "A_scale": np.where(used[:, None, None], np.clip(init.A_sd, 1e-5, self.a_scale), self.a_scale),
+            "b_loc": init.b,
+            "b_scale": np.where(used[:, None], np.clip(init.b_sd, 1e-5, self.b_scale), self.b_scale),
+            "sd_loc": np.where(used[:, None], np.log(np.maximum(init.sd, self.noise_floor)), math.log(self.noise_scale)),
+            # log sd given n steps: curvature 2n of the likelihood plus the prior's
+            "sd_scale": np.where(
+                used[:, None], 1.0 / np.sqrt(2.0 * n[:, None] + 1.0 / self.noise_spread**2), self.noise_spread
+            )
+            * np.ones((K, d)),
+        }
+        if self._rank:
+            out["W_loc"] = init.W
+            out["W_scale"] = np.full(init.W.shape, self.factor_scale) * np.where(used[:, None, None], 0.1, 1.0)
+        return out
+
+    _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "A_scale", "b_scale", "sd_scale", "W_scale")
+
+    # -- fitting ----------------------------------------------------------------------------------------------------
+    def _torch_dtype(self):
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        return getattr(torch, self.dtype)
+
+    def fit(self, space: StateSpace) -> "SLDS":
+        if self.n_regimes < 2:
+            raise ValueError(f"n_regimes must be >= 2, got {self.n_regimes}")
+        start = time.perf_counter()
+        self.dim_ = space.dim
+        self.params_, self.samples_ = None, None
+        if self.inference == "svi":
+            self._fit_svi(space)
+        elif self.inference == "nuts":
+            self._fit_nuts(space)
+        else:
+            raise ValueError(f"inference must be 'svi' or 'nuts', got {self.inference!r}")
+        self.diagnostics_["seconds"] = time.perf_counter() - start
+        usage = np.bincount(np.concatenate(self.init_.labels), minlength=self.n_regimes)
+        self.diagnostics_["n_regimes_init"] = int((usage > 0).sum())
+        return self
+
+    def _fit_svi(self, space: StateSpace) -> None:
+        dt = self._torch_dtype()
+        steps = Steps.of(space, dt)
+        inits: dict[int, RegimeInit] = {}
+        refs: dict[int, dict] = {}
+
+        def fit_once(seed: int) -> SVIFit:
+            pyro.clear_param_store()
+            seed_everything(seed)
+            init = inits[seed] = self._initial(space, seed % (2**31))
+            refs[seed] = self._register_params(init, dt)
+            return run_svi(
+                self._model,
+                self._guide,
+                steps.x_prev,
+                steps.x_next,
+                steps.mask,
+                loss=TraceMeanField_ELBO(),
+                num_steps=self.num_steps,
+                lr=self.lr,
+                lr_final=self.lr_final,
+                min_steps=self.min_steps,
+                rtol=self.rtol,
+                desc="SLDS SVI",
+                progress=self.progress,
+                warn=False,
+                seed=seed,
+            )
+
+        try:
+            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="SLDS SVI")
+        finally:
+            pyro.clear_param_store()
+            self.__dict__.pop("_ref", None)
+        self.params_ = self._unwhiten(best.params, refs[best.seed])
+        self.init_ = inits[best.seed]
+        self.diagnostics_ = {
+            "inference": "svi",
+            "elbo": [[-v for v in f.losses] for f in fits],
+            "final_elbo": [-f.final_loss for f in fits],
+            "best_restart": fits.index(best),
+            "converged": bool(best.converged),
+            "steps": int(best.steps),
+            "svi_seconds": float(best.seconds),
+            "ms_per_step": 1000.0 * best.seconds / max(best.steps, 1),
+        }
+
+    def _fit_nuts(self, space: StateSpace) -> None:
+        steps = Steps.of(space, torch.float64)
+        seed = int(np.random.SeedSequence(self.random_state).generate_state(1)[0])  # random when random_state is None
+        seed_everything(seed)
+        init = self._initial(space, seed)
+        g = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in self._guide_init(init).items()}
+        values = {
+            "v": g["v_c1"] / (g["v_c1"] + g["v_c0"]),
+            "pi0": g["pi0_conc"] / g["pi0_conc"].sum(),
+            "P": g["P_conc"] / g["P_conc"].sum(-1, keepdim=True),
+            "A": g["A_loc"],
+            "b": g["b_loc"],
+            "sd": g["sd_loc"].exp(),
+        }
+        if self._rank:
+            values["W"] = g["W_loc"]
+        kernel = NUTS(
+            self._model,
+            init_strategy=init_to_value(values=values),
+            max_tree_depth=self.nuts_max_tree_depth,
+            target_accept_prob=0.8,
+        )
+        mcmc = MCMC(
+            kernel,
+            num_samples=self.nuts_samples,
+            warmup_steps=self.nuts_warmup,
+            disable_progbar=not bool(self.progress),
+        )
+        start = time.perf_counter()
+        mcmc.run(steps.x_prev, steps.x_next, steps.mask)
+        seconds = time.perf_counter() - start
+        self.samples_ = {k: v.detach().to(torch.float64).clone() for k, v in mcmc.get_samples().items()}
+        self.init_ = init
+        diag = mcmc.diagnostics()
+        divergences = diag.get("divergences", {})
+        n_div = int(sum(len(v) for v in divergences.values())) if isinstance(divergences, dict) else 0
+        r_hat = [float(np.nanmax(np.asarray(d["r_hat"]))) for k, d in diag.items() if isinstance(d, dict) and "r_hat" in d]
+        self.diagnostics_ = {
+            "inference": "nuts",
+            "converged": bool(r_hat and max(r_hat) < 1.1),
+            "max_r_hat": max(r_hat) if r_hat else float("nan"),
+            "divergences": n_div,
+            "samples": int(self.nuts_samples),
+            "warmup": int(self.nuts_warmup),
+            "nuts_seconds": seconds,
+        }
+
+    # -- the globals ------------------------------------------------------------------------------------------------
+    def _check_fitted(self):
+        if getattr(self, "params_", None) is None and getattr(self, "samples_", None) is None:
+            raise RuntimeError("SLDS is not fitted: call fit(space) first")
+
+    def _draw_globals(self, n_draws: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """S draws of the globals (float64, leading draw axis) from the guide or the NUTS samples, without Pyro."""
+        self._check_fitted()
+        S = int(n_draws)
+        if self.samples_ is not None:
+            total = next(iter(self.samples_.values())).shape[0]
+            idx = rng.choice(total, size=S, replace=S > total)
+            idx = torch.as_tensor(np.sort(idx))
+            out = {k: v[idx] for k, v in self.samples_.items() if k in ("v", "pi0", "P", "A", "b", "sd", "W")}
+            out.setdefault("W", None)
+            return out
+        p = {k: v.numpy() for k, v in self.params_.items()}
+
+        def normal(loc, scale):
+            return torch.as_tensor(loc + scale * rng.standard_normal((S,) + loc.shape))
+
+        def dirichlet(conc):
+            gam = rng.gamma(np.broadcast_to(conc, (S,) + conc.shape))
+            gam = np.maximum(gam, 1e-300)
+            return torch.as_tensor(gam / gam.sum(-1, keepdims=True))
+
+        def beta(c1, c0):
+            a = rng.gamma(np.broadcast_to(c1, (S,) + c1.shape))
+            b = rng.gamma(np.broadcast_to(c0, (S,) + c0.shape))
+            return torch.as_tensor(a / np.maximum(a + b, 1e-300))
+
+        out = {
+            "v": beta(p["v_c1"], p["v_c0"]),
+            "pi0": dirichlet(p["pi0_conc"]),
+            "P": dirichlet(p["P_conc"]),
+            "A": normal(p["A_loc"], p["A_scale"]),
+            "b": normal(p["b_loc"], p["b_scale"]),
+            "sd": normal(p["sd_loc"], p["sd_scale"]).exp(),
+            "W": normal(p["W_loc"], p["W_scale"]) if "W_loc" in p else None,
+        }
+        return out
+
+    def _mean_globals(self) -> dict[str, torch.Tensor] | None:
+        """Posterior means of the globals, each with a leading draw axis of 1."""
+        if getattr(self, "samples_", None) is not None:
+            return {k: v.mean(0, keepdim=True) for k, v in self.samples_.items()} | (
+                {} if "W" in self.samples_ else {"W": None}
+            )
+        if getattr(self, "params_", None) is None:
+            return None
+        p = self.params_
+        c1, c0 = p["v_c1"], p["v_c0"]
+        out = {
+            "v": c1 / (c1 + c0),
+            "pi0": p["pi0_conc"] / p["pi0_conc"].sum(),
+            "P": p["P_conc"] / p["P_conc"].sum(-1, keepdim=True),
+            "A": p["A_loc"],
+            "b": p["b_loc"],
+            "sd": (p["sd_loc"] + 0.5 * p["sd_scale"] ** 2).exp(),
+            "W": p.get("W_loc"),
+        }
+        return {k: (None if v is None else v.unsqueeze(0)) for k, v in out.items()}
+
+    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        """Draws of the globals for the ArviZ export: name -> (array (S, ...), names of the non-draw dims).
+
+        A (regime, state, state_in), b and noise_sd (regime, state), noise_factor (regime, state, rank) when low
+        rank, transition (regime, regime_to), pi0 and stick_weights (regime), and per-regime summaries:
+        spectral_radius (max |eig A_k|) and dwell_time (expected steps in a visit, 1 / (1 - P_kk)). ``pi0`` is the
+        distribution of the regime one step before the first (DiscreteHMM's convention); the first step's regime is
+        distributed as pi0 P. Draws come from the mean-field guide (SVI) or from the NUTS samples.
+        """
+        g = self._draw_globals(n_draws, np.random.default_rng(seed))
+        beta = stick_breaking(g["v"])
+        eig = torch.linalg.eigvals(g["A"]).abs().amax(-1)
+        stay = torch.diagonal(g["P"], dim1=-2, dim2=-1)
+        out = {
+            "A": (g["A"].numpy(), ("regime", "state", "state_in")),
+            "b": (g["b"].numpy(), ("regime", "state")),
+            "noise_sd": (g["sd"].numpy(), ("regime", "state")),
+            "transition": (g["P"].numpy(), ("regime", "regime_to")),
+            "pi0": (g["pi0"].numpy(), ("regime",)),
+            "stick_weights": (beta.numpy(), ("regime",)),
+            "spectral_radius": (eig.numpy(), ("regime",)),
+            "dwell_time": ((1.0 / (1.0 - stay).clamp_min(1e-12)).numpy(), ("regime",)),
+        }
+        if g.get("W") is not None:
+            out["noise_factor"] = (g["W"].numpy(), ("regime", "state", "rank"))
+        return out
+
+    # -- the posterior over regime paths ----------------------------------------------------------------------------
+    def _loglik(self, g: dict, steps: Steps) -> torch.Tensor:
+        obs = slds_emission(steps.x_prev, g["A"], g["b"], g["sd"], g.get("W"), self.noise_floor)
+        return obs.log_prob(steps.x_next.unsqueeze(-2))  # (S, D, Tm, K)
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        """Regime posterior of these demos' states (the fitted ones or new ones), averaged over draws of the globals.
+
+        For each of ``n_draws`` draws of the globals: forward-backward per demo (exact marginals p(z_t | x) and
+        p(z_t, z_{t+1} | x)) and one forward-filtering backward-sampling path. ``marginals`` and ``p_transition``
+        (1 - sum_k p(z_t = k, z_{t+1} = k | x)) average over the draws; ``map_path`` is the Viterbi path under the
+        posterior-mean globals. Frames follow the module docstring's convention: frames = 1..T-1.
+        """
+        self._check_fitted()
+        if space.dim != self.dim_:
+            raise ValueError(f"the SLDS was fitted on {self.dim_}-d states, these are {space.dim}-d")
+        S = max(1, int(n_draws))
+        rng = np.random.default_rng(seed)
+        gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        steps = Steps.of(space, torch.float64)
+        D, Tm, d = steps.x_prev.shape
+        K = self.n_regimes
+        draws = self._draw_globals(S, rng)
+        chunk = max(1, int(1e7 // max(1, D * Tm * K * max(d, K))))  # draws per pass, bounding memory
+        smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
+        stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)
+        paths, loglik = [], torch.zeros(D, dtype=torch.float64)
+        for lo in range(0, S, chunk):
+            g = {k: (None if v is None else v[lo : lo + chunk]) for k, v in draws.items()}
+            ll = self._loglik(g, steps)
+            init = first_step_logits(g["pi0"], g["P"])[:, None, :]  # (s, 1, K)
+            trans = _safe_log(g["P"])[:, None, None]  # (s, 1, 1, K, K)
+            post = hmm_smoother(init, trans, ll, steps.mask)
+            smoothed += post.smoothed.sum(0)
+            stay += torch.diagonal(post.pairwise, dim1=-2, dim2=-1).sum(-1).sum(0)
+            loglik += post.log_marginal.sum(0)
+            paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0])
+        smoothed /= S
+        stay /= S
+        paths_t = torch.cat(paths, dim=0)  # (S, D, Tm)
+        mean = self._mean_globals()
+        ll_mean = self._loglik(mean, steps)[0]
+        best = hmm_viterbi(first_step_logits(mean["pi0"], mean["P"])[0], _safe_log(mean["P"][0]), ll_mean, steps.mask)
+        frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
+        for i, n in enumerate(steps.lengths):
+            frames.append(np.arange(1, n + 1))
+            out_paths.append(paths_t[:, i, :n].numpy())
+            p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
+            map_path.append(best.path[i, :n].numpy())
+            marginals.append(smoothed[i, :n].numpy())
+        diagnostics = {
+            "model": self.name,
+            "log_likelihood": (loglik / S).numpy(),
+            "n_draws": S,
+            "regimes_used_map": int(len(np.unique(np.concatenate(map_path)))),
+        }
+        return RegimePosterior(
+            frames=frames,
+            paths=out_paths,
+            p_transition=p_trans,
+            map_path=map_path,
+            n_regimes=K,
+            marginals=marginals,
+            diagnostics=diagnostics,
+        )

@@ -1,0 +1,270 @@
+"""Initial regimes for the SLDS (:mod:`tscdl_bayes.changepoints.slds`): k-means, least squares, sticky hard EM, merges.
+
+SVI from random values finds poor local optima for a switching system; this gives it a good start, in four steps:
+
+1. k-means on the stacked windows n(t) = (x(t), x(t+1)) (``stack_windows(space, 2, "forward")``: row t is the step
+   x(t) -> x(t+1)), one cluster per regime of the truncation;
+2. per-cluster Bayesian least squares for [A_k b_k] under the model's own prior (A_k ~ N(I, a_scale^2),
+   b_k ~ N(0, b_scale^2), element-wise), with a per-dimension noise variance (paper Section III-A: one regime is a
+   linear regression of X_{t+1} on X_t);
+3. a few rounds of sticky hard EM: every demo's steps are reassigned by Viterbi under the fitted regimes and a sticky
+   chain (expected dwell ``dwell`` steps), then the regimes are refitted;
+4. greedy merges: two regimes are merged while the Bayesian linear-regression evidence of one regime for their union
+   beats that of two (the Occam factor of the extra A_k, b_k; a BIC term for its extra noise variances), then hard EM
+   again. k-means cuts one regime's orbit into several spatial clusters with the same dynamics; this glues them back,
+   so the SVI starts with about the right number of regimes and the rest at the prior, unused.
+
+Everything works on the sufficient statistics (n, X'X, X'Y, diag Y'Y) of each regime, with X = [x(t), 1], Y = x(t+1),
+so a merge costs one (d+1)-square eigendecomposition and no pass over the data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from tscdl_bayes.inference.hmm import hmm_viterbi
+
+__all__ = ["RegimeInit", "blr_regime", "initial_regimes"]
+
+
+@dataclass
+class _Stats:
+    n: np.ndarray  # (K,)
+    G: np.ndarray  # (K, p, p)  X'X
+    XY: np.ndarray  # (K, p, d)  X'Y
+    YY: np.ndarray  # (K, d)     diag Y'Y
+
+    @classmethod
+    def of(cls, X: np.ndarray, Y: np.ndarray, labels: np.ndarray, K: int) -> "_Stats":
+        p, d = X.shape[1], Y.shape[1]
+        n = np.bincount(labels, minlength=K).astype(float)
+        G, XY, YY = np.zeros((K, p, p)), np.zeros((K, p, d)), np.zeros((K, d))
+        for k in np.flatnonzero(n):
+            rows = labels == k
+            Xk, Yk = X[rows], Y[rows]
+            G[k], XY[k], YY[k] = Xk.T @ Xk, Xk.T @ Yk, (Yk**2).sum(0)
+        return cls(n, G, XY, YY)
+
+    def pick(self, k):
+        return self.n[k], self.G[k], self.XY[k], self.YY[k]
+
+    def merged(self, a: int, b: int):
+        return self.n[a] + self.n[b], self.G[a] + self.G[b], self.XY[a] + self.XY[b], self.YY[a] + self.YY[b]
+
+
+def blr_regime(n, G, XY, YY, *, a_scale: float, b_scale: float, floor: float, iters: int = 4):
+    """Bayesian linear regression Y = X Theta + e for one regime, from its sufficient statistics.
+
+    Prior: the columns of Theta = [A'; b'] ((d+1) x d) are independent N(Theta0_j, S0), Theta0 = [I; 0],
+    S0 = diag(a_scale^2 (d times), b_scale^2); noise N(0, sigma_j^2) per output dimension, sigma_j^2 set to the
+    residual mean square of the posterior mean (type-II maximum likelihood, a few fixed-point rounds; floored at
+    ``floor^2``). Returns (posterior mean Theta (d+1, d), sigma^2 (d,), log evidence summed over dimensions).
+    With the whitened Gram matrix S0^1/2 G S0^1/2 = U diag(lam) U', every dimension's posterior and evidence follow
+    from one eigendecomposition:
+    log p(y_j) = -n/2 log(2 pi s_j) - 1/2 sum_i log(1 + lam_i/s_j) - 1/2 (y_j'y_j/s_j + |Theta0_j|^2_S0 - |U'h_j|^2_D),
+    h_j = S0^-1/2 Theta0_j + S0^1/2 X'y_j / s_j, D = diag(1/(1 + lam/s_j)).
+    """
+    p, d = XY.shape
+    s0 = np.r_[np.full(p - 1, a_scale**2), b_scale**2]
+    S = np.sqrt(s0)
+    theta0 = np.vstack([np.eye(d), np.zeros((1, d))])
+    if n <= 0:
+        return theta0, np.full(d, max(floor**2, 1e-12)), 0.0
+    lam, U = np.linalg.eigh(S[:, None] * G * S[None, :])
+    lam = np.clip(lam, 0.0, None)
+    rss0 = YY - 2 * np.einsum("ij,ij->j", theta0, XY) + np.einsum("ij,ik,kj->j", theta0, G, theta0)
+    sig2 = np.maximum(rss0 / n, floor**2)
+    for _ in range(iters + 1):
+        H = theta0 / S[:, None] + S[:, None] * XY / sig2[None, :]
+        UH = U.T @ H
+        denom = 1.0 + lam[:, None] / sig2[None, :]
+        theta = S[:, None] * (U @ (UH / denom))
+        rss = YY - 2 * np.einsum("ij,ij->j", theta, XY) + np.einsum("ij,ik,kj->j", theta, G, theta)
+        new = np.maximum(rss / n, floor**2)
+        if _ == iters:
+            break
+        sig2 = new
+    quad = (UH**2 / denom).sum(0)
+    prior_quad = (theta0**2 / s0[:, None]).sum(0)
+    logev = (
+        -0.5 * n * np.log(2 * math.pi * sig2)
+        - 0.5 * np.log(denom).sum(0)
+        - 0.5 * (YY / sig2 + prior_quad - quad)
+    )
+    return theta, sig2, float(logev.sum())
+
+
+@dataclass
+class RegimeInit:
+    """The starting point of the SVI (and NUTS) fit.
+
+    A, b, sd : (K, d, d), (K, d), (K, d) per-regime dynamics and noise sd (unused regimes: the prior's centre)
+    W : (K, d, r) or None, low-rank noise factors
+    used : (K,) bool
+    labels : list of (T_i - 1,) int arrays, the regime of every step of every demo
+    A_sd, b_sd : (K, d, d), (K, d) mean-field posterior sds of the entries given the labels and noise,
+        1 / sqrt(Lambda_ii) with Lambda = S0^-1 + X'X / sigma_j^2 (the optimal mean-field scale of a Gaussian)
+    n : (K,) steps per regime
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    sd: np.ndarray
+    W: np.ndarray | None
+    used: np.ndarray
+    labels: list[np.ndarray]
+    A_sd: np.ndarray | None = None
+    b_sd: np.ndarray | None = None
+    n: np.ndarray | None = None
+
+    def counts(self, K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first-step counts (K,), transition counts (K, K), usage counts (K,)) of the labels."""
+        first = np.zeros(K)
+        trans = np.zeros((K, K))
+        for lab in self.labels:
+            first[lab[0]] += 1
+            np.add.at(trans, (lab[:-1], lab[1:]), 1)
+        usage = np.bincount(np.concatenate(self.labels), minlength=K).astype(float)
+        return first, trans, usage
+
+
+def _fit_all(stats: _Stats, K: int, a_scale, b_scale, floor):
+    fits = [blr_regime(*stats.pick(k), a_scale=a_scale, b_scale=b_scale, floor=floor) for k in range(K)]
+    theta = np.stack([f[0] for f in fits])
+    sig2 = np.stack([f[1] for f in fits])
+    logev = np.array([f[2] for f in fits])
+    return theta, sig2, logev
+
+
+def _step_loglik(X: np.ndarray, Y: np.ndarray, theta: np.ndarray, sig2: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """(N, K) Gaussian log-likelihood of each step under each regime (-inf for unused regimes)."""
+    N, K = len(X), len(theta)
+    out = np.full((N, K), -np.inf)
+    for k in np.flatnonzero(used):
+        r = Y - X @ theta[k]
+        out[:, k] = -0.5 * ((r**2) / sig2[k] + np.log(2 * math.pi * sig2[k])).sum(1)
+    return out
+
+
+def _viterbi_labels(loglik: np.ndarray, bounds: list[tuple[int, int]], used: np.ndarray, dwell: float) -> np.ndarray:
+    K = loglik.shape[1]
+    m = int(used.sum())
+    stay = 1.0 - 1.0 / max(dwell, 1.0 + 1e-9)
+    P = np.full((K, K), (1.0 - stay) / max(m - 1, 1))
+    np.fill_diagonal(P, stay if m > 1 else 1.0)
+    P[:, ~used] = 0.0
+    logP = torch.from_numpy(np.log(np.where(P > 0, P, 1e-300)))
+    logP[:, torch.from_numpy(~used)] = -torch.inf
+    init = torch.from_numpy(np.where(used, 0.0, -np.inf))
+    T_max = max(hi - lo for lo, hi in bounds)
+    ll = torch.zeros(len(bounds), T_max, K, dtype=torch.float64)
+    mask = torch.zeros(len(bounds), T_max, dtype=torch.bool)
+    for i, (lo, hi) in enumerate(bounds):
+        ll[i, : hi - lo] = torch.from_numpy(loglik[lo:hi])
+        mask[i, : hi - lo] = True
+    path = hmm_viterbi(init, logP, ll, mask).path.numpy()
+    return np.concatenate([path[i, : hi - lo] for i, (lo, hi) in enumerate(bounds)])
+
+
+def initial_regimes(
+    windows_X: np.ndarray,
+    bounds: list[tuple[int, int]],
+    dim: int,
+    *,
+    n_regimes: int,
+    a_scale: float,
+    b_scale: float,
+    noise_floor: float,
+    noise_rank: int = 0,
+    dwell: float = 10.0,
+    em_iters: int = 5,
+    merge: bool = True,
+    seed: int | None = 0,
+) -> RegimeInit:
+    """Steps 1-4 of the module docstring.
+
+    ``windows_X`` are the rows (x(t), x(t+1)) of ``stack_windows(space, 2, "forward")``; ``bounds`` the (start, stop)
+    rows of each demo in them.
+    """
+    from sklearn.cluster import KMeans
+
+    d = dim
+    X = np.hstack([windows_X[:, :d], np.ones((len(windows_X), 1))])
+    Y = windows_X[:, d:]
+    N = len(X)
+    K = n_regimes
+    n_clusters = int(min(K, max(1, N // max(2, d + 1)), N))
+    labels = KMeans(n_clusters=n_clusters, n_init=3, random_state=seed).fit_predict(windows_X)
+    used = np.zeros(K, dtype=bool)
+    used[:n_clusters] = True
+
+    def hard_em(labels, used, iters):
+        for _ in range(iters):
+            stats = _Stats.of(X, Y, labels, K)
+            used = used & (stats.n > 0)
+            theta, sig2, _ = _fit_all(stats, K, a_scale, b_scale, noise_floor)
+            new = _viterbi_labels(_step_loglik(X, Y, theta, sig2, used), bounds, used, dwell)
+            if np.array_equal(new, labels):
+                break
+            labels = new
+        return labels, used & (np.bincount(labels, minlength=K) > 0)
+
+    labels, used = hard_em(labels, used, em_iters)
+    if merge:
+        for _ in range(K):
+            stats = _Stats.of(X, Y, labels, K)
+            _, _, logev = _fit_all(stats, K, a_scale, b_scale, noise_floor)
+            ids = np.flatnonzero(used)
+            best, pair = 0.0, None
+            for i, a in enumerate(ids):
+                for b in ids[i + 1 :]:
+                    n_ab, *rest = stats.merged(a, b)
+                    _, _, ev_ab = blr_regime(n_ab, *rest, a_scale=a_scale, b_scale=b_scale, floor=noise_floor)
+                    gain = ev_ab + 0.5 * d * math.log(max(n_ab, 2.0)) - logev[a] - logev[b]
+                    if gain > best:
+                        best, pair = gain, (a, b)
+            if pair is None:
+                break
+            a, b = pair
+            labels = np.where(labels == b, a, labels)
+            used[b] = False
+            labels, used = hard_em(labels, used, em_iters)
+
+    # compact: used regimes first, in order of first appearance
+    order = list(dict.fromkeys(labels.tolist()))
+    remap = np.full(K, -1)
+    remap[order] = np.arange(len(order))
+    labels = remap[labels]
+    used = np.zeros(K, dtype=bool)
+    used[: len(order)] = True
+    stats = _Stats.of(X, Y, labels, K)
+    theta, sig2, _ = _fit_all(stats, K, a_scale, b_scale, noise_floor)
+    A = np.transpose(theta[:, :d, :], (0, 2, 1)).copy()
+    b = theta[:, d, :].copy()
+    sd = np.sqrt(sig2)
+    W = None
+    if noise_rank > 0:
+        W = np.zeros((K, d, noise_rank))
+        for k in np.flatnonzero(used):
+            rows = labels == k
+            if rows.sum() < 2:
+                continue
+            R = Y[rows] - X[rows] @ theta[k]
+            C = R.T @ R / rows.sum()
+            evals, evecs = np.linalg.eigh(C)
+            top = evals[::-1][:noise_rank]
+            rest = evals[: max(d - noise_rank, 1)].mean()
+            W[k] = evecs[:, ::-1][:, :noise_rank] * np.sqrt(np.clip(top - rest, 0.0, None))
+            sd[k] = np.sqrt(np.maximum(np.diag(C) - (W[k] ** 2).sum(1), noise_floor**2))
+    A[~used] = np.eye(d)
+    b[~used] = 0.0
+    gdiag = np.diagonal(stats.G, axis1=1, axis2=2)  # (K, p): sum of x_i(t)^2 over the regime's steps (and n last)
+    prec_A = 1.0 / a_scale**2 + gdiag[:, None, :d] / sig2[:, :, None]  # (K, d out, d in)
+    prec_b = 1.0 / b_scale**2 + gdiag[:, d][:, None] / sig2
+    return RegimeInit(
+        A, b, sd, W, used, [labels[lo:hi] for lo, hi in bounds], 1.0 / np.sqrt(prec_A), 1.0 / np.sqrt(prec_b), stats.n
+    )
