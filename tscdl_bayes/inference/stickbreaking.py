@@ -89,13 +89,12 @@ def prior_mean_weights(alpha: float, K: int, dtype=torch.float64) -> torch.Tenso
 
 
 def dp_expected_clusters(alpha: float, n: int) -> float:
-    """E[number of clusters among n draws] under a DP(alpha): sum_{i<n} alpha / (alpha + i)."""
+    """E[number of clusters among n draws] under a DP(alpha): sum_{i<n} alpha / (alpha + i)
+    = alpha (digamma(alpha + n) - digamma(alpha))."""
     if n <= 0:
         return 0.0
-    a = float(alpha)
-    if n > 10_000:  # digamma form, exact: alpha (psi(alpha + n) - psi(alpha))
-        return a * (float(torch.digamma(torch.tensor(a + n, dtype=torch.float64))) - float(torch.digamma(torch.tensor(a, dtype=torch.float64))))
-    return float(sum(a / (a + i) for i in range(n)))
+    a = torch.tensor(float(alpha), dtype=torch.float64)
+    return float(a * (torch.digamma(a + n) - torch.digamma(a)))
 
 
 def expected_used_components(log_weights: torch.Tensor, n: int | float) -> torch.Tensor:

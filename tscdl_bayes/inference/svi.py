@@ -18,9 +18,19 @@ import pyro
 import torch
 from pyro.infer import SVI
 from pyro.optim import ClippedAdam
+from torch.distributions import biject_to
 from tqdm.auto import tqdm
 
-__all__ = ["ConvergenceWarning", "SVIFit", "run_svi", "best_of", "seed_everything", "snapshot_params"]
+__all__ = [
+    "ConvergenceWarning",
+    "SVIFit",
+    "run_svi",
+    "best_of",
+    "seed_everything",
+    "snapshot_params",
+    "GuidePosterior",
+    "guide_posterior",
+]
 
 
 class ConvergenceWarning(UserWarning):
@@ -142,3 +152,67 @@ def best_of(
             stacklevel=2,
         )
     return best, fits
+
+
+@dataclass
+class GuidePosterior:
+    """A fitted ``AutoNormal`` (mean field) or ``AutoDelta`` (point) guide, copied out of the param store.
+
+    Self-contained and picklable: ``sample`` needs neither the guide object nor Pyro's global param store, so a
+    fitted model can decode new data after a pickle round trip.
+
+    Attributes
+    ----------
+    kind : ``"normal"`` (a Normal per site in the unconstrained space, pushed through ``biject_to(support)``) or
+        ``"map"`` (a point per site)
+    loc : site -> unconstrained loc (normal) or constrained value (map)
+    scale : site -> unconstrained scale (normal only)
+    support : site -> the site's support constraint
+    """
+
+    kind: str
+    loc: dict[str, torch.Tensor]
+    scale: dict[str, torch.Tensor] = field(default_factory=dict)
+    support: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def sites(self) -> list[str]:
+        return list(self.loc)
+
+    def median(self) -> dict[str, torch.Tensor]:
+        """The guide's median of every site (its value for a point guide)."""
+        if self.kind == "map":
+            return {k: v.clone() for k, v in self.loc.items()}
+        return {k: biject_to(self.support[k])(v) for k, v in self.loc.items()}
+
+    def sample(self, n: int, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """``n`` joint draws of every site, each with a leading draw axis of length ``n``."""
+        if self.kind == "map":
+            return {k: v.expand((n,) + v.shape).clone() for k, v in self.loc.items()}
+        out = {}
+        for k, loc in self.loc.items():
+            eps = torch.randn((n,) + loc.shape, generator=generator, dtype=loc.dtype)
+            out[k] = biject_to(self.support[k])(loc + self.scale[k] * eps)
+        return out
+
+
+def guide_posterior(guide) -> GuidePosterior:
+    """Copy an ``AutoNormal`` or ``AutoDelta`` guide (already run once) into a :class:`GuidePosterior`."""
+    from pyro.infer.autoguide import AutoDelta, AutoNormal
+
+    if guide.prototype_trace is None:
+        raise ValueError("the guide has not been run yet; call it (or take one SVI step) first")
+    sites = {name: site for name, site in guide.prototype_trace.iter_stochastic_nodes()}
+    support = {name: site["fn"].support for name, site in sites.items()}
+    with torch.no_grad():
+        if isinstance(guide, AutoNormal):
+            loc, scale = {}, {}
+            for name in sites:
+                site_loc, site_scale = guide._get_loc_and_scale(name)
+                loc[name] = site_loc.detach().clone()
+                scale[name] = site_scale.detach().clone()
+            return GuidePosterior("normal", loc, scale, support)
+        if isinstance(guide, AutoDelta):
+            med = guide.median()
+            return GuidePosterior("map", {k: med[k].detach().clone() for k in sites}, {}, support)
+    raise TypeError(f"guide_posterior supports AutoNormal and AutoDelta, not {type(guide).__name__}")

@@ -1,0 +1,667 @@
+"""The paper's change-point mixture as a Pyro model: a truncated DP Gaussian mixture over stacked windows.
+
+Algorithm 1, steps 4-8, with every quantity a posterior rather than a point:
+
+1. stack x_bar(t) = (x(t+1), x(t), x(t-1)) per demo (``states.stack_windows``; windows never cross demos), in the
+   ``difference`` basis by default (x(t), x(t)-x(t-1), x(t+1)-x(t); ``states.window_basis``), columns standardised;
+2. a DP prior by truncated stick-breaking: beta_k ~ Beta(1, alpha), pi = SB(beta) (alpha fixed, or ~ Gamma);
+3. K Gaussian components, mean mu_k ~ N(0, mean_scale^2 I) and covariance (``covariance``)
+
+   - ``lowrank`` (default): W_k W_k^T + diag(sigma_k^2), W_k (d x r) ~ N(0, factor_scale^2), which keeps the
+     x(t+1)-x(t) cross-covariance (the linear dynamics, Moldovan's duality, Section III-A) along r directions at a
+     cost linear in d;
+   - ``diagonal``: diag(sigma_k^2);  ``full``: diag(sigma_k) L_k L_k^T diag(sigma_k), L_k ~ LKJCholesky;
+
+   with sigma_kj ~ LogNormal(log noise_scale, noise_sd) per column;
+4. z_n ~ Categorical(pi), x_bar_n ~ N(mu_{z_n}, Sigma_{z_n}); z is enumerated and summed out exactly
+   (``config_enumerate`` + ``TraceEnum_ELBO``); the globals get a mean-field Normal guide (``AutoNormal`` on the
+   model with z hidden by ``poutine.block``), or a point (``AutoDelta``, ``guide="map"``);
+5. change points: t where z(t) != z(t+1) within a demo (step 8).
+
+Defaults, chosen on the paper's synthetic task (6 demos, seeds 0-2, 200 draws, the full pipeline with the Bayesian
+nested clusterer and ``min_gap=3``): rank 1 (a line per regime: constant-velocity segments; rank 2 lets one
+component span two segments that meet at a corner), sigma ~ LogNormal(log 0.17, 0.5) (the noise-free task needs a
+floor, or every corner's 2-3 straddling windows become a regime; the noisy ones need room), both tempering powers
+1/window (boundary F1 0.93-1.00, 90% interval coverage 0.83-1.00 per condition, mean width 0-5 frames; untempered:
+coverage 0.5-0.7), 3 restarts of at most 400 steps, k-means start at the DP prior's expected number of clusters.
+
+Given a draw of the globals the z's are conditionally independent, so the posterior over regime paths is exact
+per draw: p_s(z_n = k | x_bar_n) by Bayes' rule (tempered by ``assignment_temperature``), and a path draw is one
+categorical draw per row (vectorised and exact; with ``assignment_temperature=None`` it is what ``infer_discrete``
+at temperature 1 samples, without the Pyro round trip). ``p_transition`` averages
+1 - sum_k p_s(z_t = k) p_s(z_{t+1} = k) over the draws of the globals.
+
+The building blocks (component priors, the vectorised component log-likelihoods, initialisation from labels) are
+module-level functions, shared with the nested transition-state mixture (``transitions/bayes_clustering.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pyro
+import pyro.distributions as dist
+import torch
+from pyro import poutine
+from pyro.infer import JitTraceEnum_ELBO, TraceEnum_ELBO, config_enumerate
+from pyro.infer.autoguide import AutoDelta, AutoNormal, init_to_median, init_to_value
+from pyro.ops.indexing import Vindex
+
+from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.errors import InputError
+from tscdl_bayes.inference.stickbreaking import (
+    dp_expected_clusters,
+    expected_occupied_components,
+    stick_breaking_log_weights,
+    sticks_from_weights,
+)
+from tscdl_bayes.inference.svi import ConvergenceWarning, GuidePosterior, SVIFit, best_of, guide_posterior, run_svi
+from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
+
+__all__ = [
+    "COVARIANCES",
+    "ComponentPrior",
+    "sample_components",
+    "component_log_prob",
+    "lowrank_log_prob",
+    "init_components",
+    "BayesDPGMM",
+]
+
+COVARIANCES = ("lowrank", "diagonal", "full")
+DTYPE = torch.float64
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+# -- building blocks ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ComponentPrior:
+    """Priors of K Gaussian components over standardised d-dimensional data (see the module docstring, step 3).
+
+    mean_scale : prior sd of each mean coordinate
+    noise_scale, noise_sd : the per-column residual sd sigma ~ LogNormal(log noise_scale, noise_sd)
+    factor_scale : prior sd of the entries of the low-rank factor W
+    lkj : concentration of the LKJ prior on the correlation Cholesky factor (``full``)
+    jitter : variance added to every diagonal (a floor, so no component collapses onto identical rows)
+    """
+
+    dim: int
+    covariance: str = "lowrank"
+    rank: int = 2
+    mean_scale: float = 1.0
+    noise_scale: float = 0.2
+    noise_sd: float = 1.0
+    factor_scale: float = 1.0
+    lkj: float = 1.0
+    jitter: float = 1e-6
+
+    def __post_init__(self):
+        if self.covariance not in COVARIANCES:
+            raise InputError(
+                "covariance", f"unknown covariance {self.covariance!r}", f"use one of {', '.join(COVARIANCES)}"
+            )
+        if self.covariance == "lowrank" and not 1 <= self.rank:
+            raise InputError("rank", f"the low-rank covariance needs rank >= 1, got {self.rank}")
+
+    @property
+    def eff_rank(self) -> int:
+        return int(min(self.rank, self.dim))
+
+
+def sample_components(prior: ComponentPrior, prefix: str = "") -> dict[str, torch.Tensor]:
+    """Sample the component sites under the plates the caller has entered (their sizes give the batch shape).
+
+    Sites: ``{prefix}mu`` (..., d), ``{prefix}sigma`` (..., d) and, by covariance, ``{prefix}W`` (..., d, r) or
+    ``{prefix}L`` (..., d, d) (correlation Cholesky factor).
+    """
+    d = prior.dim
+    zeros = torch.zeros(d, dtype=DTYPE)
+    loc = zeros + math.log(prior.noise_scale)
+    out = {
+        "mu": pyro.sample(f"{prefix}mu", dist.Normal(zeros, prior.mean_scale).to_event(1)),
+        "sigma": pyro.sample(f"{prefix}sigma", dist.LogNormal(loc, prior.noise_sd).to_event(1)),
+    }
+    if prior.covariance == "lowrank":
+        r = prior.eff_rank
+        factor = dist.Normal(torch.zeros(d, r, dtype=DTYPE), prior.factor_scale).to_event(2)
+        out["W"] = pyro.sample(f"{prefix}W", factor)
+    elif prior.covariance == "full" and d > 1:
+        out["L"] = pyro.sample(f"{prefix}L", dist.LKJCholesky(d, torch.tensor(prior.lkj, dtype=DTYPE)))
+    return out
+
+
+def lowrank_log_prob(
+    X: torch.Tensor, loc: torch.Tensor, cov_factor: torch.Tensor, cov_diag: torch.Tensor
+) -> torch.Tensor:
+    """log N(x_n | loc_k, W_k W_k^T + diag(D_k)) for every row and component: (N, K).
+
+    The same density as ``dist.LowRankMultivariateNormal(loc, cov_factor, cov_diag).log_prob(X[:, None])``, by the
+    Woodbury identity and the matrix determinant lemma written as a few (N x d)(d x K r) products, so its cost is
+    O(N K d r) with no (N, K, d) intermediate. Shapes: X (N, d), loc (K, d), cov_factor (K, d, r), cov_diag (K, d).
+    """
+    K, d, r = cov_factor.shape
+    inv = 1.0 / cov_diag
+    quad = (X * X) @ inv.T - 2.0 * X @ (loc * inv).T + (loc * loc * inv).sum(-1)  # (N, K): x' D^-1 x terms
+    A = cov_factor * inv[..., None]  # D^-1 W (K, d, r)
+    cap = torch.eye(r, dtype=X.dtype) + cov_factor.transpose(-1, -2) @ A  # I + W' D^-1 W
+    L = torch.linalg.cholesky(cap)
+    proj = (X @ A.permute(1, 0, 2).reshape(d, K * r)).reshape(-1, K, r) - torch.einsum("kd,kdr->kr", loc, A)
+    y = torch.linalg.solve_triangular(L, proj.permute(1, 2, 0), upper=False)  # (K, r, N)
+    maha = (quad - (y * y).sum(-2).T).clamp_min(0.0)
+    logdet = torch.log(cov_diag).sum(-1) + 2.0 * torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
+    return -0.5 * (maha + logdet + d * _LOG_2PI)
+
+
+def _diag_log_prob(X, loc, var):
+    inv = 1.0 / var
+    quad = (X * X) @ inv.T - 2.0 * X @ (loc * inv).T + (loc * loc * inv).sum(-1)
+    return -0.5 * (quad.clamp_min(0.0) + torch.log(var).sum(-1) + X.shape[-1] * _LOG_2PI)
+
+
+def _full_log_prob(X, loc, scale_tril):
+    out = []
+    for k in range(loc.shape[0]):  # one component at a time: no (K, d, N) intermediate
+        y = torch.linalg.solve_triangular(scale_tril[k], (X - loc[k]).T, upper=False)
+        logdet = 2.0 * torch.log(torch.diagonal(scale_tril[k])).sum()
+        out.append(-0.5 * ((y * y).sum(0) + logdet + X.shape[-1] * _LOG_2PI))
+    return torch.stack(out, dim=-1)
+
+
+def component_log_prob(X: torch.Tensor, comps: dict[str, torch.Tensor], prior: ComponentPrior) -> torch.Tensor:
+    """log N(x_n | component) for components of any batch shape B: returns (*B, N).
+
+    ``comps`` holds the sites of :func:`sample_components` (``mu`` (*B, d), ...). The diagonal gets
+    ``prior.jitter`` added (a variance floor).
+    """
+    mu = comps["mu"]
+    batch, d = mu.shape[:-1], mu.shape[-1]
+    mu2 = mu.reshape(-1, d)
+    var = comps["sigma"].reshape(-1, d) ** 2 + prior.jitter
+    if prior.covariance == "lowrank":
+        W = comps["W"].reshape(-1, d, comps["W"].shape[-1])
+        ll = lowrank_log_prob(X, mu2, W, var)
+    elif prior.covariance == "full" and d > 1:
+        Lc = comps["L"].reshape(-1, d, d)
+        # Sigma = diag(s) Lc Lc' diag(s) + jitter I: the jitter enters through s, so the factor stays triangular
+        s = torch.sqrt(var)
+        ll = _full_log_prob(X, mu2, s[..., :, None] * Lc)
+    else:
+        ll = _diag_log_prob(X, mu2, var)
+    return ll.T.reshape(*batch, X.shape[0])
+
+
+def init_components(
+    X: np.ndarray,
+    labels: np.ndarray,
+    K: int,
+    prior: ComponentPrior,
+    rng: np.random.Generator,
+    weight: np.ndarray | None = None,
+) -> tuple[dict[str, torch.Tensor], np.ndarray, np.ndarray]:
+    """Initial values of K components from a hard clustering of the (standardised) rows of ``X``.
+
+    Clusters become components in decreasing (weighted) size; each gets its mean and, from its covariance, the r
+    leading principal directions (W = U_r sqrt(lambda_r - s^2)) and the residual per-column sd, floored at a tenth
+    of the prior median. Components beyond the clusters start at the data's mean and spread with a tiny factor.
+    Returns (site values, component masses, the cluster label of each used component), masses in component order
+    (for the sticks). ``X`` may have no rows (every component then starts empty).
+    """
+    N, d = X.shape
+    w = np.ones(N) if weight is None else np.asarray(weight, dtype=float)
+    labels = np.asarray(labels)
+    uniq = np.unique(labels)
+    mass = np.array([w[labels == u].sum() for u in uniq])
+    order = uniq[np.argsort(-mass, kind="stable")][:K]
+    r = prior.eff_rank
+    floor = (0.1 * prior.noise_scale) ** 2
+    # empty components start wide and central (the data's own mean and spread), so they explain nothing better
+    # than the clusters do and only take rows the clusters fit badly
+    centre = X.mean(axis=0) if N else np.zeros(d)
+    spread = X.std(axis=0) if N > 1 else np.ones(d)
+    mu = centre + rng.normal(0.0, 1e-2, size=(K, d)) * np.maximum(spread, 1e-3)
+    sigma = np.broadcast_to(np.maximum(spread, prior.noise_scale), (K, d)).copy()
+    W = rng.normal(0.0, 1e-3, size=(K, d, r))
+    L = np.broadcast_to(np.eye(d), (K, d, d)).copy()
+    masses = np.zeros(K)
+    for j, u in enumerate(order):
+        rows = labels == u
+        wj = w[rows]
+        Y = X[rows]
+        masses[j] = wj.sum()
+        m = np.average(Y, axis=0, weights=wj)
+        mu[j] = m
+        if rows.sum() < 2:
+            continue
+        wn = wj / wj.sum() if wj.sum() > 0 else np.full(len(wj), 1.0 / len(wj))
+        Yc = (Y - m) * np.sqrt(wn)[:, None]  # Yc' Yc = the weighted covariance
+        var = (Yc * Yc).sum(0)
+        diag = np.maximum(var, floor)
+        if prior.covariance == "lowrank":
+            U, ev = _top_directions(Yc, r, rng)
+            rest = max(float(np.mean(var)) * 1e-3, floor)
+            lam = np.maximum(ev - rest, 0.0)
+            W[j] = U * np.sqrt(lam)
+            diag = np.maximum(var - (W[j] ** 2).sum(1), floor)
+        elif prior.covariance == "full" and d > 1:
+            C = Yc.T @ Yc
+            s = np.sqrt(diag)
+            corr = C / np.outer(s, s) + 1e-3 * np.eye(d)
+            corr = corr / np.sqrt(np.outer(np.diag(corr), np.diag(corr)))
+            L[j] = np.linalg.cholesky(corr)
+        sigma[j] = np.sqrt(diag)
+    T = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=DTYPE)  # noqa: E731
+    values = {"mu": T(mu), "sigma": T(sigma)}
+    if prior.covariance == "lowrank":
+        values["W"] = T(W)
+    elif prior.covariance == "full" and d > 1:
+        values["L"] = T(L)
+    return values, masses, order
+
+
+def _top_directions(Yc: np.ndarray, r: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The r leading eigenvectors (d, r) and eigenvalues of Yc' Yc, without forming the d x d matrix when d is
+    large (randomized SVD, O(n d r))."""
+    n, d = Yc.shape
+    if d <= 64 or n <= 64:
+        ev, U = np.linalg.eigh(Yc.T @ Yc)
+        return U[:, ::-1][:, :r], np.maximum(ev[::-1][:r], 0.0)
+    from sklearn.utils.extmath import randomized_svd
+
+    _, s, Vt = randomized_svd(Yc, n_components=r, n_iter=4, random_state=int(rng.integers(2**31)))
+    return Vt.T, s**2
+
+
+def initial_sticks(masses: np.ndarray, empty_share: float = 1e-3) -> torch.Tensor:
+    """Sticks whose weights follow the cluster masses, with ``empty_share`` of the mass spread over empty ones."""
+    K = len(masses)
+    used = masses > 0
+    w = np.where(used, masses / max(masses.sum(), 1e-12) * (1.0 - empty_share), 0.0)
+    n_empty = int((~used).sum())
+    if n_empty:
+        w[~used] = empty_share / n_empty
+    else:
+        w = w / w.sum()
+    return sticks_from_weights(torch.as_tensor(w, dtype=DTYPE)) if K > 1 else torch.zeros(0, dtype=DTYPE)
+
+
+def kmeans_labels(X: np.ndarray, k: int, seed: int, max_rows: int = 5000, weight=None) -> np.ndarray:
+    """k-means++ labels of the rows (fitted on at most ``max_rows`` of them, then every row assigned)."""
+    from sklearn.cluster import KMeans
+
+    N = len(X)
+    k = int(max(1, min(k, N)))
+    if k == 1:
+        return np.zeros(N, dtype=int)
+    rng = np.random.default_rng(seed)
+    sub = rng.choice(N, size=max_rows, replace=False) if N > max_rows else np.arange(N)
+    sw = None if weight is None else np.asarray(weight)[sub]
+    km = KMeans(n_clusters=k, init="k-means++", n_init=1, random_state=int(seed) % (2**31))
+    km.fit(X[sub], sample_weight=sw)
+    return km.predict(X).astype(int)
+
+
+# -- the model -------------------------------------------------------------------------------------------------------
+def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering):
+    """The generative model of the module docstring; z is enumerated (``config_enumerate`` is applied by callers)."""
+    N = X.shape[0]
+    if alpha_prior is not None:
+        shape, rate = (torch.tensor(float(v), dtype=DTYPE) for v in alpha_prior)
+        a = pyro.sample("alpha", dist.Gamma(shape, rate))
+    else:
+        a = torch.tensor(alpha, dtype=DTYPE)
+    if K > 1:
+        with pyro.plate("sticks", K - 1):
+            beta = pyro.sample("beta", dist.Beta(torch.ones((), dtype=DTYPE), a))
+        log_pi = stick_breaking_log_weights(beta)
+    else:
+        log_pi = torch.zeros(1, dtype=DTYPE)
+    with pyro.plate("component", K):
+        comps = sample_components(prior)
+    with pyro.plate("data", N, subsample_size=subsample_size) as idx, poutine.scale(scale=tempering):
+        ll = component_log_prob(X[idx], comps, prior)  # (K, B)
+        z = pyro.sample("z", dist.Categorical(logits=log_pi))
+        pyro.factor("x", Vindex(ll)[z, torch.arange(len(idx))])
+
+
+class BayesDPGMM(ChangepointModel):
+    """Pyro DP Gaussian mixture over stacked windows (Algorithm 1, steps 4-8; see the module docstring).
+
+    Parameters
+    ----------
+    window, window_mode, basis : the stacked window (paper: 3, ``centred``) and the coordinates it is fitted in
+        (``difference`` or ``raw``, ``states.window_basis``); columns are standardised either way
+    truncation : K, the number of stick-breaking components (an upper bound; unused ones keep ~zero weight)
+    alpha : DP concentration alpha0 (fixed), or the starting point when ``alpha_prior`` is given
+    alpha_prior : (shape, rate) of a Gamma prior on alpha; ``None`` keeps alpha fixed
+    covariance, rank : ``lowrank`` with ``rank`` factors (default), ``diagonal`` or ``full``
+    mean_scale, noise_scale, noise_sd, factor_scale, lkj : component priors (``ComponentPrior``), standardised units
+    tempering : power tau of the likelihood in the fit (``poutine.scale`` on the data plate: the marginal
+        sum_k pi_k N(x_n | k) enters as its tau-th power); ``"window"`` = 1/window, since each frame appears in
+        ``window`` overlapping rows and the product over rows counts its evidence that many times. Widens the
+        posterior of the globals; ``None`` = 1
+    assignment_temperature : power of pi_k N(x_n | k) in the regime posterior of each row (``posterior``):
+        p_s(z_n = k) is proportional to (pi_k N(x_n | k))^tau_z, i.e. the rows are tempered as in ``tempering`` but
+        inside the sum. ``"window"`` (default) = 1/window; ``None`` = 1 gives the untempered conditional (what
+        ``infer_discrete`` at temperature 1 samples). Untempered, the windows' overlapping evidence makes the rows
+        next to a boundary near-certain, and the 90% intervals of transition times cover the truth for 50-70% of
+        the synthetic task's transitions; at 1/window, for ~85-90% (module docstring, "Defaults")
+    guide : ``normal`` (AutoNormal, mean field) or ``map`` (AutoDelta)
+    init : ``kmeans`` (k-means++ on the rows) or ``sklearn`` (the point-estimate DP-GMM's labels)
+    init_components : clusters of the k-means start; ``None``: the DP prior's expected count for N rows, varied by
+        +1, -1, +2, ... over the restarts
+    num_steps, lr, lr_final, tol, min_steps : the SVI run (``inference.svi.run_svi``)
+    restarts : independent initialisations; the best final ELBO is kept (``inference.svi.best_of``)
+    subsample_size : rows per SVI step (the data plate is subsampled and rescaled); ``None`` uses all rows
+    init_scale : initial sd of the mean-field guide (unconstrained space)
+    jitter : variance floor added to every component's diagonal (standardised units)
+    jit : compile the ELBO (``JitTraceEnum_ELBO``; several times faster per step on small data)
+    progress : progress bars (``None``: only on a terminal)
+    random_state : seed of the fit
+    """
+
+    name = "bayes-dpgmm"
+
+    def __init__(
+        self,
+        *,
+        window: int = 3,
+        window_mode: str = "centred",
+        basis: str = "difference",
+        truncation: int = 10,
+        alpha: float = 1.0,
+        alpha_prior: tuple[float, float] | None = None,
+        covariance: str = "lowrank",
+        rank: int = 1,
+        mean_scale: float = 1.0,
+        noise_scale: float = 0.17,
+        noise_sd: float = 0.5,
+        factor_scale: float = 1.0,
+        lkj: float = 1.0,
+        tempering: float | str | None = "window",
+        assignment_temperature: float | str | None = "window",
+        guide: str = "normal",
+        init: str = "kmeans",
+        init_components: int | None = None,
+        num_steps: int = 400,
+        lr: float = 0.05,
+        lr_final: float = 0.005,
+        tol: float = 1e-3,
+        min_steps: int = 100,
+        restarts: int = 3,
+        subsample_size: int | None = 2048,
+        init_scale: float = 0.01,
+        jitter: float = 1e-6,
+        jit: bool = True,
+        progress: bool | None = False,
+        random_state: int | None = 0,
+    ):
+        self.window = window
+        self.window_mode = window_mode
+        self.basis = basis
+        self.truncation = truncation
+        self.alpha = alpha
+        self.alpha_prior = alpha_prior
+        self.covariance = covariance
+        self.rank = rank
+        self.mean_scale = mean_scale
+        self.noise_scale = noise_scale
+        self.noise_sd = noise_sd
+        self.factor_scale = factor_scale
+        self.lkj = lkj
+        self.tempering = tempering
+        self.assignment_temperature = assignment_temperature
+        self.guide = guide
+        self.init = init
+        self.init_components = init_components
+        self.num_steps = num_steps
+        self.lr = lr
+        self.lr_final = lr_final
+        self.tol = tol
+        self.min_steps = min_steps
+        self.restarts = restarts
+        self.subsample_size = subsample_size
+        self.init_scale = init_scale
+        self.jitter = jitter
+        self.jit = jit
+        self.progress = progress
+        self.random_state = random_state
+
+    # -- data ----------------------------------------------------------------------------------------------------------
+    def _rows(self, space: StateSpace):
+        win = stack_windows(space, self.window, self.window_mode)
+        return win, window_basis(win, self.basis)
+
+    def _power(self, name: str) -> float:
+        value = getattr(self, name)
+        if value is None:
+            return 1.0
+        if value == "window":
+            return 1.0 / float(self.window)
+        value = float(value)
+        if not 0.0 < value <= 1.0:
+            raise InputError(name, f"must be in (0, 1], 'window' or None, got {getattr(self, name)!r}")
+        return value
+
+    def _tempering(self) -> float:
+        return self._power("tempering")
+
+    def _check(self):
+        if self.guide not in ("normal", "map"):
+            raise InputError("guide", f"unknown guide {self.guide!r}", "use normal or map")
+        if self.init not in ("kmeans", "sklearn"):
+            raise InputError("init", f"unknown init {self.init!r}", "use kmeans or sklearn")
+        if int(self.truncation) < 1:
+            raise InputError("truncation", f"must be at least 1, got {self.truncation}")
+
+    # -- fit -----------------------------------------------------------------------------------------------------------
+    def fit(self, space: StateSpace) -> "BayesDPGMM":
+        """Fit the globals by SVI (best of ``restarts``); keeps a self-contained copy of the guide in ``guide_``."""
+        self._check()
+        start = time.perf_counter()
+        win, X = self._rows(space)
+        self.scaler_ = ColumnScaler.fit(X)
+        Xs = self.scaler_.transform(X)
+        N, d = Xs.shape
+        K = int(max(1, min(self.truncation, N)))
+        self.truncation_ = K
+        self.n_features_ = d
+        self.prior_ = ComponentPrior(
+            dim=d, covariance=self.covariance, rank=self.rank, mean_scale=self.mean_scale,
+            noise_scale=self.noise_scale, noise_sd=self.noise_sd, factor_scale=self.factor_scale, lkj=self.lkj,
+            jitter=self.jitter,
+        )
+        Xt = torch.as_tensor(Xs, dtype=DTYPE)
+        sub = self.subsample_size if self.subsample_size and self.subsample_size < N else None
+        tau = self._tempering()
+        alpha_prior = tuple(self.alpha_prior) if self.alpha_prior is not None else None
+        model = config_enumerate(
+            lambda X: _dpgmm_model(X, K, self.prior_, self.alpha, alpha_prior, sub, tau), default="parallel"
+        )
+        k0 = self.init_components or int(np.clip(round(dp_expected_clusters(self.alpha, N)), 2, K))
+        shifts = [0, 1, -1, 2, -2, 3, -3]
+        guides: dict[int, GuidePosterior] = {}
+        sk_labels = self._sklearn_labels(Xs) if self.init == "sklearn" else None
+        counter = iter(range(10**6))
+
+        def fit_once(seed: int) -> SVIFit:
+            r = next(counter)
+            pyro.clear_param_store()
+            pyro.set_rng_seed(seed)
+            rng = np.random.default_rng(seed)
+            if sk_labels is not None:
+                labels = sk_labels
+            else:
+                k = k0 if self.init_components else int(np.clip(k0 + shifts[r % len(shifts)], 1, K))
+                labels = kmeans_labels(Xs, k, seed)
+            values, masses, _ = init_components(Xs, labels, K, self.prior_, rng)
+            if K > 1:
+                values["beta"] = initial_sticks(masses)
+            if alpha_prior is not None:
+                values["alpha"] = torch.tensor(float(self.alpha), dtype=DTYPE)
+            init_fn = init_to_value(values=values, fallback=init_to_median)
+            blocked = poutine.block(model, hide=["z"])
+            guide = (
+                AutoNormal(blocked, init_loc_fn=init_fn, init_scale=self.init_scale)
+                if self.guide == "normal"
+                else AutoDelta(blocked, init_loc_fn=init_fn)
+            )
+            with _fast_float():
+                loss = (
+                    JitTraceEnum_ELBO(max_plate_nesting=1, ignore_jit_warnings=True)
+                    if self.jit
+                    else TraceEnum_ELBO(max_plate_nesting=1)
+                )
+                fit = run_svi(
+                    model, guide, Xt, loss=loss, num_steps=self.num_steps,
+                    lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
+                    desc=f"bayes-dpgmm restart {r + 1}", progress=self.progress, warn=False, seed=seed,
+                )
+            fit.params = {}  # the guide copy below is what we keep
+            guides[seed] = guide_posterior(guide)
+            return fit
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # JitTraceEnum_ELBO uses it
+            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm")
+        pyro.clear_param_store()
+        self.guide_ = guides[best.seed]
+        self.converged_ = bool(best.converged)
+        if not best.converged:
+            warnings.warn(
+                f"bayes-dpgmm: the best of {len(fits)} restart(s) did not converge in {best.steps} steps "
+                f"(final ELBO {-best.final_loss:.4g}); raise num_steps or lr",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        med = self.guide_.median()
+        self.weights_ = torch.exp(self._log_weights(med)).numpy()
+        resp = torch.exp(self._log_resp(Xt, med))
+        self.n_components_used_ = float(expected_occupied_components(resp))
+        self.diagnostics_ = {
+            "elbo": [[-float(v) for v in f.losses] for f in fits],
+            "converged": self.converged_,
+            "steps": int(best.steps),
+            "seconds": time.perf_counter() - start,
+            "restart": int(next(i for i, f in enumerate(fits) if f is best)),
+            "restart_seconds": [float(f.seconds) for f in fits],
+            "final_elbo": -float(best.final_loss),
+            "n_rows": int(N),
+            "n_features": int(d),
+            "truncation": K,
+            "n_components_used": self.n_components_used_,
+            "weights": self.weights_.tolist(),
+            "tempering": tau,
+            "subsample_size": sub,
+        }
+        return self
+
+    def _sklearn_labels(self, Xs: np.ndarray) -> np.ndarray:
+        from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+
+        settings = DPGMMSettings(truncation=self.truncation, alpha=self.alpha, covariance_type="diag", dof_extra=0.0)
+        labels, _, _ = fit_dpgmm(Xs, settings, self.random_state)
+        return labels
+
+    # -- posterior -----------------------------------------------------------------------------------------------------
+    def _log_weights(self, g: dict[str, torch.Tensor]) -> torch.Tensor:
+        if self.truncation_ == 1:
+            return torch.zeros(g["mu"].shape[:-2] + (1,), dtype=DTYPE)
+        return stick_breaking_log_weights(g["beta"])  # (*B, K)
+
+    def _log_resp(self, X: torch.Tensor, g: dict[str, torch.Tensor]) -> torch.Tensor:
+        """log p(z_n = k | x_n, globals) for a batch of draws of the globals (leading axes B, possibly none):
+        (*B, N, K). The draws share one (N x d)(d x B K r) product, so a chunk of draws costs about one."""
+        comps = {k: g[k] for k in ("mu", "sigma", "W", "L") if k in g}
+        ll = component_log_prob(X, comps, self.prior_)  # (*B, K, N)
+        ll = ll.transpose(-1, -2) + self._log_weights(g)[..., None, :]
+        return torch.log_softmax(ll * self._power("assignment_temperature"), dim=-1)
+
+    def _require_fit(self):
+        if not hasattr(self, "guide_"):
+            raise RuntimeError("BayesDPGMM.posterior() needs fit() first")
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        """Regime posterior for these demos' states (the fitted ones or new ones), ``n_draws`` draws of the globals.
+
+        For draw s of the globals: p_s(z_n = k) exactly, one sampled path (a categorical draw per row, independent
+        given the globals), and 1 - sum_k p_s(z_t = k) p_s(z_{t+1} = k) per consecutive pair; ``p_transition`` and
+        ``marginals`` average over draws, ``map_path`` is the argmax of the averaged marginals.
+        """
+        self._require_fit()
+        win, X = self._rows(space)
+        if X.shape[1] != self.n_features_:
+            raise InputError(
+                "states", f"the model was fitted on {self.n_features_} window columns, these demos give {X.shape[1]}"
+            )
+        Xt = torch.as_tensor(self.scaler_.transform(X), dtype=DTYPE)
+        S = max(1, int(n_draws))
+        gen = torch.Generator().manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
+        draws = self.guide_.sample(S, generator=gen)
+        N, K = Xt.shape[0], self.truncation_
+        same_demo = torch.as_tensor(win.demo[:-1] == win.demo[1:])
+        marg = torch.zeros(N, K, dtype=DTYPE)
+        p_tr = torch.zeros(N - 1, dtype=DTYPE)
+        paths = np.zeros((S, N), dtype=np.int64)
+        chunk = int(max(1, min(S, 8_000_000 // max(1, K * N))))  # draws per batched product (~64 MB each)
+        with _fast_float():
+            for s0 in range(0, S, chunk):
+                p_chunk = torch.exp(self._log_resp(Xt, {k: v[s0 : s0 + chunk] for k, v in draws.items()}))
+                for j, p in enumerate(p_chunk):
+                    marg += p
+                    p_tr += 1.0 - (p[:-1] * p[1:]).sum(-1)
+                    paths[s0 + j] = torch.multinomial(p, 1, replacement=True, generator=gen)[:, 0].numpy()
+        marg = (marg / S).numpy()
+        p_tr = (p_tr / S).clamp(0.0, 1.0).numpy()
+        frames, path_list, ptr_list, map_list, marg_list = [], [], [], [], []
+        for i in range(len(space.states)):
+            rows = win.rows(i)
+            frames.append(win.t[rows])
+            path_list.append(paths[:, rows])
+            inner = rows[:-1]
+            ptr_list.append(np.where(same_demo.numpy()[inner], p_tr[inner], 0.0) if len(rows) > 1 else np.zeros(0))
+            map_list.append(np.argmax(marg[rows], axis=1))
+            marg_list.append(marg[rows])
+        diag = dict(self.diagnostics_)
+        diag["n_draws"] = S
+        diag["path_sampler"] = "exact categorical per row given each draw of the globals"
+        return RegimePosterior(
+            frames=frames, paths=path_list, p_transition=ptr_list, map_path=map_list, n_regimes=K,
+            marginals=marg_list, diagnostics=diag,
+        )
+
+    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        """Draws of the globals for ArviZ, in the standardised window coordinates the mixture is fitted in.
+
+        ``weights`` (component), ``beta`` (stick), ``mu`` / ``sigma`` (component, feature), ``W`` (component, feature,
+        rank) or ``L`` (component, feature, feature2), and ``alpha`` when it is learned. ``feature_mean`` /
+        ``feature_scale`` in ``scaler_`` map the features back to the window basis.
+        """
+        self._require_fit()
+        gen = torch.Generator().manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
+        draws = self.guide_.sample(max(1, int(n_draws)), generator=gen)
+        out = {"weights": (torch.exp(self._log_weights(draws)).numpy(), ("component",))}
+        dims = {
+            "beta": ("stick",), "mu": ("component", "feature"), "sigma": ("component", "feature"),
+            "W": ("component", "feature", "rank"), "L": ("component", "feature", "feature2"), "alpha": (),
+        }
+        for name, value in draws.items():
+            out[name] = (value.numpy(), dims[name])
+        return out
+
+
+class _fast_float:
+    """Flush denormals to zero while the model runs: log-sum-exp over components that explain a row e^-700 times
+    worse than the best produces subnormal floats, which are ~50x slower on x86 and change nothing."""
+
+    def __enter__(self):
+        self._was = torch.set_flush_denormal(True)
+        return self
+
+    def __exit__(self, *exc):
+        torch.set_flush_denormal(False)
+        return False

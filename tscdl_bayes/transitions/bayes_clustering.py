@@ -1,0 +1,497 @@
+"""The nested transition-state mixture as one Pyro model (Algorithm 1, steps 9-13; paper Section III-B).
+
+An outer truncated DP mixture over one part of the candidate transition states (the kinematic part, alpha1, as
+Algorithm 1; the visual part with ``order="visual-first"``, as the camera-ready text) and, inside each outer
+component a, a DP mixture over the other part (alpha2)::
+
+    beta1_a ~ Beta(1, alpha1),  pi1 = SB(beta1)                 a = 1..K1
+    beta2_ab ~ Beta(1, alpha2), pi2_a = SB(beta2_a)             b = 1..K2, per outer component
+    theta_a ~ component prior (outer part),  phi_ab ~ component prior (inner part)
+    a_n ~ Cat(pi1),  b_n | a_n ~ Cat(pi2_{a_n})
+    u_n ~ N(theta_{a_n}),  v_n ~ N(phi_{a_n b_n})               u_n, v_n: the two parts of candidate n
+
+Both assignments are enumerated and summed out in the same model (``config_enumerate`` + ``TraceEnum_ELBO``);
+the globals get a mean-field guide (``AutoNormal``, or ``AutoDelta`` with ``guide="map"``). With one modality there
+is no inner level: a single DP mixture.
+
+Candidate weights (``sample_weight``, e.g. 1/S for candidates pooled over S regime-path draws) multiply each
+candidate's log-likelihood. Pyro's enumeration supports one scalar ``poutine.scale`` for all enumerated sites, so
+equal weights (the usual case) run the enumerated model under ``poutine.scale(w)``; unequal weights run the same
+model with the two sums over (a, b) written out: ``pyro.factor`` of w_n * logsumexp_ab(...), which is exactly what
+the enumeration computes (tests check the two agree).
+
+The component blocks (priors, vectorised log-likelihoods, initialisation) are those of
+``changepoints/dpgmm.py``. Cluster names are those of ``clustering.cluster_name`` (``K1``, ``K1.Z2``), numbered by
+the mean ``order_key`` of the fitted candidates (so ``K1`` is the earliest transition of the task).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pyro
+import pyro.distributions as dist
+import torch
+from pyro import poutine
+from pyro.infer import JitTrace_ELBO, JitTraceEnum_ELBO, Trace_ELBO, TraceEnum_ELBO, config_enumerate
+from pyro.infer.autoguide import AutoDelta, AutoNormal, init_to_median, init_to_value
+from pyro.ops.indexing import Vindex
+
+from tscdl_bayes.changepoints.dpgmm import (
+    DTYPE,
+    ComponentPrior,
+    _fast_float,
+    component_log_prob,
+    init_components,
+    initial_sticks,
+    kmeans_labels,
+    sample_components,
+)
+from tscdl_bayes.errors import InputError
+from tscdl_bayes.inference.stickbreaking import dp_expected_clusters, stick_breaking_log_weights
+from tscdl_bayes.inference.svi import ConvergenceWarning, GuidePosterior, SVIFit, best_of, guide_posterior, run_svi
+from tscdl_bayes.transitions.clustering import TransitionClusterer, cluster_name, split_levels
+
+__all__ = ["BayesNestedClusterer"]
+
+
+def _log_pi(beta: torch.Tensor | None, K: int, batch: tuple[int, ...] = ()) -> torch.Tensor:
+    if K == 1 or beta is None:
+        return torch.zeros(batch + (1,), dtype=DTYPE)
+    return stick_breaking_log_weights(beta)
+
+
+def _nested_model(A, B, K1, K2, prior_a, prior_b, alpha1, alpha2, scale, weight):
+    """The model of the module docstring. ``scale`` (float): equal weights, enumerated; ``weight`` (M,) tensor:
+    unequal weights, the sums over assignments written out."""
+    M = A.shape[0]
+    beta1 = None
+    if K1 > 1:
+        with pyro.plate("outer_sticks", K1 - 1):
+            beta1 = pyro.sample("outer_beta", dist.Beta(torch.ones((), dtype=DTYPE), torch.tensor(alpha1, dtype=DTYPE)))
+    with pyro.plate("outer_component", K1):
+        outer = sample_components(prior_a, "outer_")
+    log_pi1 = _log_pi(beta1, K1)
+    ll_a = component_log_prob(A, outer, prior_a)  # (K1, M)
+    if B is not None:
+        beta2 = None
+        with pyro.plate("inner_outer", K1, dim=-2):
+            if K2 > 1:
+                with pyro.plate("inner_sticks", K2 - 1, dim=-1):
+                    beta2 = pyro.sample(
+                        "inner_beta", dist.Beta(torch.ones((), dtype=DTYPE), torch.tensor(alpha2, dtype=DTYPE))
+                    )
+            with pyro.plate("inner_component", K2, dim=-1):
+                inner = sample_components(prior_b, "inner_")
+        log_pi2 = _log_pi(beta2, K2, (K1,))  # (K1, K2)
+        ll_b = component_log_prob(B, inner, prior_b)  # (K1, K2, M)
+    if weight is not None:  # unequal weights: the exact marginal, written out
+        joint = log_pi1[:, None] + ll_a
+        if B is not None:
+            joint = (joint[:, None, :] + log_pi2[..., None] + ll_b).reshape(-1, M)
+        pyro.factor("obs", (weight * torch.logsumexp(joint, dim=0)).sum())
+        return
+    with pyro.plate("data", M), poutine.scale(scale=scale):
+        ar = torch.arange(M)
+        a = pyro.sample("outer_z", dist.Categorical(logits=log_pi1))
+        pyro.factor("outer_obs", Vindex(ll_a)[a, ar])
+        if B is not None:
+            b = pyro.sample("inner_z", dist.Categorical(logits=Vindex(log_pi2)[a]))
+            pyro.factor("inner_obs", Vindex(ll_b)[a, b, ar])
+
+
+class _Scaler:
+    """Weighted per-column standardisation (constant columns keep sd 1)."""
+
+    def __init__(self, X: np.ndarray, w: np.ndarray):
+        self.mean = np.average(X, axis=0, weights=w)
+        sd = np.sqrt(np.average((X - self.mean) ** 2, axis=0, weights=w))
+        self.scale = np.where(sd > 1e-12 * max(1.0, float(np.abs(self.mean).max(initial=0.0))), sd, 1.0)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return (np.asarray(X, dtype=float) - self.mean) / self.scale
+
+
+class BayesNestedClusterer(TransitionClusterer):
+    """Nested DP mixture of transition states in Pyro, both levels in one model (see the module docstring).
+
+    Interchangeable with ``PointNestedClusterer``: ``fit(kin, vis, sample_weight, order_key)``, then
+    ``assign(kin, vis, draw, seed)`` samples a cluster name per candidate, one joint draw of the globals per distinct
+    ``draw`` value.
+
+    Parameters
+    ----------
+    order : ``kinematic-first`` (Algorithm 1) or ``visual-first`` (camera-ready text, original code)
+    alpha1, alpha2 : DP concentrations of the outer and inner mixtures
+    truncation1, truncation2 : K1, K2 (upper bounds)
+    covariance, rank : component covariance (``diagonal`` default: candidates are few and up to ~140-d),
+        ``lowrank`` or ``full``
+    mean_scale, noise_scale, noise_sd, factor_scale : component priors in standardised units (``ComponentPrior``);
+        ``noise_scale`` is the prior median of a cluster's per-column sd as a fraction of the candidates' spread
+    guide : ``normal`` (mean field) or ``map``
+    init : ``point`` (the scikit-learn nested clustering's labels, spherical components: its variational EM prunes
+        surplus clusters well at this size, while SVI refines but rarely merges two clusters it starts apart),
+        ``kmeans`` (k-means++ at each level, counts from the DP prior's expected number, varied over restarts) or
+        ``auto`` (default: the first restart from ``point``, the others from ``kmeans``; the best ELBO wins)
+    num_steps, lr, lr_final, tol, min_steps, restarts, init_scale : the SVI fit (``inference.svi``)
+    jit : compile the ELBO (``JitTraceEnum_ELBO``), ~4x faster per step on these small models
+    random_state : seed of the fit
+    """
+
+    def __init__(
+        self,
+        *,
+        order: str = "kinematic-first",
+        alpha1: float = 1.0,
+        alpha2: float = 1.0,
+        truncation1: int = 10,
+        truncation2: int = 5,
+        covariance: str = "diagonal",
+        rank: int = 1,
+        mean_scale: float = 1.0,
+        noise_scale: float = 0.3,
+        noise_sd: float = 1.0,
+        factor_scale: float = 1.0,
+        guide: str = "normal",
+        init: str = "auto",
+        num_steps: int = 300,
+        lr: float = 0.05,
+        lr_final: float = 0.005,
+        tol: float = 1e-3,
+        min_steps: int = 100,
+        restarts: int = 2,
+        init_scale: float = 0.01,
+        jit: bool = True,
+        progress: bool | None = False,
+        random_state: int | None = 0,
+    ):
+        self.order = order
+        self.alpha1 = alpha1
+        self.alpha2 = alpha2
+        self.truncation1 = truncation1
+        self.truncation2 = truncation2
+        self.covariance = covariance
+        self.rank = rank
+        self.mean_scale = mean_scale
+        self.noise_scale = noise_scale
+        self.noise_sd = noise_sd
+        self.factor_scale = factor_scale
+        self.guide = guide
+        self.init = init
+        self.num_steps = num_steps
+        self.lr = lr
+        self.lr_final = lr_final
+        self.tol = tol
+        self.min_steps = min_steps
+        self.restarts = restarts
+        self.init_scale = init_scale
+        self.jit = jit
+        self.progress = progress
+        self.random_state = random_state
+
+    def get_params(self) -> dict:
+        import inspect
+
+        return {p: getattr(self, p) for p in inspect.signature(type(self).__init__).parameters if p != "self"}
+
+    def clone(self) -> "BayesNestedClusterer":
+        import copy
+
+        return type(self)(**copy.deepcopy(self.get_params()))
+
+    # -- data ----------------------------------------------------------------------------------------------------------
+    def _levels(self, kin, vis):
+        kin = None if kin is None else np.asarray(kin, dtype=float)
+        vis = None if vis is None else np.asarray(vis, dtype=float)
+        kin = None if kin is None or kin.ndim != 2 or kin.shape[1] == 0 else kin
+        vis = None if vis is None or vis.ndim != 2 or vis.shape[1] == 0 else vis
+        rows = next((x.shape[0] for x in (kin, vis) if x is not None), 0)
+        if rows == 0:  # no candidates: the levels follow the widths alone
+            levels = [(x, letter) for x, letter in ((kin, "K"), (vis, "Z")) if x is not None]
+            if self.order == "visual-first":
+                levels = levels[::-1]
+            levels = levels or [(np.zeros((0, 1)), "K")]
+            return levels[0], (levels[1] if len(levels) > 1 else (None, None))
+        return split_levels(kin, vis, self.order)
+
+    def _prior(self, dim: int) -> ComponentPrior:
+        return ComponentPrior(
+            dim=dim, covariance=self.covariance, rank=self.rank, mean_scale=self.mean_scale,
+            noise_scale=self.noise_scale, noise_sd=self.noise_sd, factor_scale=self.factor_scale,
+        )
+
+    # -- fit -----------------------------------------------------------------------------------------------------------
+    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "BayesNestedClusterer":
+        if self.guide not in ("normal", "map"):
+            raise InputError("guide", f"unknown guide {self.guide!r}", "use normal or map")
+        if self.init not in ("kmeans", "point", "auto"):
+            raise InputError("init", f"unknown init {self.init!r}", "use auto, point or kmeans")
+        start = time.perf_counter()
+        (A, a_letter), (B, b_letter) = self._levels(kin, vis)
+        M = 0 if A is None else A.shape[0]
+        self.letters_ = (a_letter, b_letter)
+        self.nested_ = B is not None
+        w = np.ones(M) if sample_weight is None else np.asarray(sample_weight, dtype=float).reshape(M)
+        if np.any(w < 0) or (M and not np.all(np.isfinite(w))):
+            raise InputError("sample_weight", "weights must be finite and non-negative")
+        key = np.zeros(M) if order_key is None else np.asarray(order_key, dtype=float).reshape(M)
+        self.trivial_ = M < 2 or (np.ptp(A, axis=0).max() <= 1e-12 and (B is None or np.ptp(B, axis=0).max() <= 1e-12))
+        self.diagnostics_ = {"n_candidates": int(M), "levels": [a_letter] + ([b_letter] if B is not None else [])}
+        if self.trivial_:
+            self.K1_, self.K2_ = 1, 1
+            self.outer_names_ = np.array([0])
+            self.inner_names_ = np.zeros((1, 1), dtype=int)
+            self.guide_ = None
+            self.labels_ = np.array([self._name(0, 0)] * M, dtype=object)
+            self.converged_ = True
+            self.diagnostics_.update(
+                {"elbo": [], "converged": True, "steps": 0, "seconds": time.perf_counter() - start}
+            )
+            return self
+        self.scaler_a_ = _Scaler(A, w if w.sum() > 0 else np.ones(M))
+        As = self.scaler_a_(A)
+        Bs = None
+        if B is not None:
+            self.scaler_b_ = _Scaler(B, w if w.sum() > 0 else np.ones(M))
+            Bs = self.scaler_b_(B)
+        K1 = int(max(1, min(self.truncation1, M)))
+        K2 = int(max(1, min(self.truncation2, M))) if B is not None else 1
+        self.K1_, self.K2_ = K1, K2
+        self.prior_a_ = self._prior(As.shape[1])
+        self.prior_b_ = self._prior(Bs.shape[1]) if Bs is not None else None
+        At = torch.as_tensor(As, dtype=DTYPE)
+        Bt = None if Bs is None else torch.as_tensor(Bs, dtype=DTYPE)
+        equal = bool(np.allclose(w, w[0]))
+        scale = float(w[0]) if equal else 1.0
+        wt = None if equal else torch.as_tensor(w, dtype=DTYPE)
+        model = config_enumerate(
+            lambda A_, *B_: _nested_model(
+                A_, B_[0] if B_ else None, K1, K2, self.prior_a_, self.prior_b_, self.alpha1, self.alpha2, scale, wt
+            ),
+            default="parallel",
+        )
+        data = (At,) if Bt is None else (At, Bt)
+        n_eff = max(1.0, float(w.sum()) / max(float(w.max()), 1e-12))  # candidates per unit weight
+        point_labels = self._point_labels(A, B) if self.init in ("point", "auto") else None
+        guides: dict[int, GuidePosterior] = {}
+        counter = iter(range(10**6))
+        shifts = [0, 1, -1, 2, -2]
+
+        def fit_once(seed: int) -> SVIFit:
+            r = next(counter)
+            pyro.clear_param_store()
+            pyro.set_rng_seed(seed)
+            rng = np.random.default_rng(seed)
+            use_point = self.init == "point" or (self.init == "auto" and r == 0)
+            values = self._init_values(As, Bs, w, n_eff, r - (self.init == "auto"), shifts, seed, rng,
+                                       point_labels if use_point else None)
+            init_fn = init_to_value(values=values, fallback=init_to_median)
+            blocked = poutine.block(model, hide=["outer_z", "inner_z"])
+            guide = (
+                AutoNormal(blocked, init_loc_fn=init_fn, init_scale=self.init_scale)
+                if self.guide == "normal"
+                else AutoDelta(blocked, init_loc_fn=init_fn)
+            )
+            with _fast_float():
+                if equal:  # assignments enumerated
+                    loss = (JitTraceEnum_ELBO(max_plate_nesting=2, ignore_jit_warnings=True) if self.jit
+                            else TraceEnum_ELBO(max_plate_nesting=2))
+                else:  # assignments summed out in closed form: no discrete site left to enumerate
+                    loss = (JitTrace_ELBO(max_plate_nesting=2, ignore_jit_warnings=True) if self.jit
+                            else Trace_ELBO(max_plate_nesting=2))
+                fit = run_svi(
+                    model, guide, *data, loss=loss, num_steps=self.num_steps,
+                    lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
+                    desc=f"nested clustering restart {r + 1}", progress=self.progress, warn=False, seed=seed,
+                )
+            fit.params = {}
+            guides[seed] = guide_posterior(guide)
+            return fit
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # JitTraceEnum_ELBO uses it
+            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="nested clustering")
+        pyro.clear_param_store()
+        self.guide_ = guides[best.seed]
+        self.converged_ = bool(best.converged)
+        if not best.converged:
+            warnings.warn(
+                f"nested clustering: the best of {len(fits)} restart(s) did not converge in {best.steps} steps; "
+                "raise num_steps",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        # names: components numbered by the mean order_key of the candidates they hold (posterior median globals)
+        resp = torch.exp(self._log_joint(At, Bt, self.guide_.median())).numpy()  # (M, K1, K2)
+        mass_ab = np.einsum("n,nab->ab", w, resp)
+        key_ab = np.einsum("n,nab->ab", w * key, resp)
+        mass_a = mass_ab.sum(1)
+        tiny = 0.5 * float(w.max())  # a component holding less than half a candidate is unused
+        self.outer_names_ = _rank_by_key(mass_a, key_ab.sum(1), tiny=tiny)
+        self.inner_names_ = np.stack([_rank_by_key(mass_ab[a], key_ab[a], tiny=tiny) for a in range(K1)])
+        flat = resp.reshape(M, -1).argmax(1)
+        self.labels_ = np.array([self._name(int(f // K2), int(f % K2)) for f in flat], dtype=object)
+        self.diagnostics_.update(
+            {
+                "elbo": [[-float(v) for v in f.losses] for f in fits],
+                "converged": self.converged_,
+                "steps": int(best.steps),
+                "seconds": time.perf_counter() - start,
+                "restart": int(next(i for i, f in enumerate(fits) if f is best)),
+                "final_elbo": -float(best.final_loss),
+                "outer_mass": mass_a.tolist(),
+                "n_outer_used": int((mass_a > 0.5 * w.max()).sum()),
+                "weights": "equal (enumerated, poutine.scale)" if equal else "unequal (closed-form marginal)",
+            }
+        )
+        return self
+
+    def _point_labels(self, A, B):
+        from tscdl_bayes.transitions.clustering import PointNestedClusterer
+
+        pc = PointNestedClusterer(order="kinematic-first", alpha1=self.alpha1, alpha2=self.alpha2,
+                                  truncation1=self.truncation1, truncation2=self.truncation2,
+                                  covariance_type="spherical", random_state=self.random_state)
+        names = pc.fit(A, B).labels_
+        outer = np.array([str(n).split(".")[0] for n in names])
+        inner = np.array([str(n) for n in names])
+        return np.unique(outer, return_inverse=True)[1], np.unique(inner, return_inverse=True)[1]
+
+    def _init_values(self, As, Bs, w, n_eff, r, shifts, seed, rng, point_labels):
+        K1, K2 = self.K1_, self.K2_
+        if point_labels is not None:
+            outer_lab, inner_lab_all = point_labels
+        else:
+            k1 = round(dp_expected_clusters(self.alpha1, int(round(n_eff)))) + shifts[r % len(shifts)]
+            k1 = int(np.clip(k1, 1, K1))
+            outer_lab = kmeans_labels(As, k1, seed, weight=w)
+            inner_lab_all = None
+        values_a, masses_a, order_a = init_components(As, outer_lab, K1, self.prior_a_, rng, w)
+        values = {f"outer_{k}": v for k, v in values_a.items()}
+        if K1 > 1:
+            values["outer_beta"] = initial_sticks(masses_a)
+        if Bs is None:
+            return values
+        per_outer, betas = [], []
+        for j in range(K1):
+            rows = np.flatnonzero(outer_lab == order_a[j]) if j < len(order_a) else np.zeros(0, dtype=int)
+            if inner_lab_all is not None:
+                lab = inner_lab_all[rows]
+            elif len(rows):
+                n_j = max(1, int(round(w[rows].sum() / max(w.max(), 1e-12))))
+                k2 = int(np.clip(round(dp_expected_clusters(self.alpha2, n_j)), 1, K2))
+                lab = kmeans_labels(Bs[rows], k2, seed + j, weight=w[rows])
+            else:
+                lab = np.zeros(0, dtype=int)
+            vals, masses, _ = init_components(Bs[rows], lab, K2, self.prior_b_, rng, w[rows])
+            if not len(rows):  # an empty outer component: its inner components start at the data's spread
+                vals, _, _ = init_components(Bs, np.zeros(len(Bs), dtype=int), K2, self.prior_b_, rng, w)
+                vals["mu"] = vals["mu"][:1].expand(K2, -1) + 0.01 * torch.randn(K2, Bs.shape[1], dtype=DTYPE)
+                vals["sigma"] = torch.full_like(vals["sigma"], 1.0)
+            per_outer.append(vals)
+            betas.append(initial_sticks(masses) if K2 > 1 else None)
+        for k in per_outer[0]:
+            values[f"inner_{k}"] = torch.stack([v[k] for v in per_outer])
+        if K2 > 1:
+            values["inner_beta"] = torch.stack(betas)
+        return values
+
+    # -- posterior -----------------------------------------------------------------------------------------------------
+    def _log_joint(self, At: torch.Tensor, Bt: torch.Tensor | None, g: dict[str, torch.Tensor]) -> torch.Tensor:
+        """log p(a, b | candidate, globals): (M, K1, K2) for one draw of the globals."""
+        K1, K2 = self.K1_, self.K2_
+        outer = {k[len("outer_"):]: v for k, v in g.items() if k.startswith("outer_") and k != "outer_beta"}
+        log_pi1 = _log_pi(g.get("outer_beta"), K1)
+        joint = (log_pi1[:, None] + component_log_prob(At, outer, self.prior_a_)).T[:, :, None]  # (M, K1, 1)
+        if Bt is not None:
+            inner = {k[len("inner_"):]: v for k, v in g.items() if k.startswith("inner_") and k != "inner_beta"}
+            log_pi2 = _log_pi(g.get("inner_beta"), K2, (K1,))
+            joint = joint + (log_pi2[..., None] + component_log_prob(Bt, inner, self.prior_b_)).permute(2, 0, 1)
+        M = joint.shape[0]
+        return torch.log_softmax(joint.reshape(M, -1), dim=-1).reshape(M, K1, K2)
+
+    def _name(self, a: int, b: int) -> str:
+        a_letter, b_letter = self.letters_
+        outer = int(self.outer_names_[a])
+        if not self.nested_:
+            return cluster_name(a_letter, outer)
+        return cluster_name(a_letter, outer, b_letter, int(self.inner_names_[a, b]))
+
+    def _draw_globals(self, draw_value: int, seed: int | None):
+        """The one joint draw of the globals that belongs to ``draw_value`` (same seed, same draw)."""
+        base = np.random.SeedSequence(None if seed is None else [int(seed) % (2**32), int(draw_value)])
+        gen = torch.Generator().manual_seed(int(base.generate_state(1)[0]))
+        return {k: v[0] for k, v in self.guide_.sample(1, generator=gen).items()}, gen
+
+    def assign(self, kin, vis, draw=None, seed: int | None = 0) -> np.ndarray:
+        """A cluster name per candidate, sampled from p(a, b | candidate, globals) under one joint draw of the
+        globals per distinct ``draw`` value (``None``: one draw for all)."""
+        if not hasattr(self, "trivial_"):
+            raise RuntimeError("BayesNestedClusterer.assign() needs fit() first")
+        (A, _), (B, _) = self._levels(kin, vis)
+        M = 0 if A is None else A.shape[0]
+        out = np.empty(M, dtype=object)
+        if M == 0:
+            return out
+        if (B is not None) != self.nested_:
+            raise InputError(
+                "transition states", "the candidates' modalities differ from those the clusterer was fitted on"
+            )
+        if self.trivial_:
+            out[:] = self._name(0, 0)
+            return out
+        At = torch.as_tensor(self.scaler_a_(A), dtype=DTYPE)
+        Bt = None if B is None else torch.as_tensor(self.scaler_b_(B), dtype=DTYPE)
+        draw = np.zeros(M, dtype=np.int64) if draw is None else np.asarray(draw).reshape(M)
+        values, inv = np.unique(draw, return_inverse=True)
+        integer_ids = np.issubdtype(values.dtype, np.integer) and values.min() >= 0
+        ids = values.astype(np.int64) if integer_ids else np.arange(len(values))
+        K2 = self.K2_
+        with _fast_float():
+            for u, d in enumerate(ids):
+                rows = np.flatnonzero(inv == u)
+                g, gen = self._draw_globals(int(d), seed)
+                logp = self._log_joint(At[rows], None if Bt is None else Bt[rows], g).reshape(len(rows), -1)
+                flat = torch.multinomial(torch.exp(logp), 1, replacement=True, generator=gen)[:, 0].numpy()
+                out[rows] = [self._name(int(f // K2), int(f % K2)) for f in flat]
+        return out
+
+    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        """Draws of the globals for ArviZ (standardised units): outer/inner weights, means, sds (and factors)."""
+        if getattr(self, "guide_", None) is None:
+            return {}
+        gen = torch.Generator().manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
+        S = max(1, int(n_draws))
+        d = self.guide_.sample(S, generator=gen)
+        out = {"outer_weights": (torch.exp(_log_pi(d.get("outer_beta"), self.K1_, (S,))).numpy(), ("outer_component",))}
+        dims = {
+            "outer_mu": ("outer_component", "outer_feature"), "outer_sigma": ("outer_component", "outer_feature"),
+            "outer_W": ("outer_component", "outer_feature", "outer_rank"),
+            "outer_L": ("outer_component", "outer_feature", "outer_feature2"),
+            "inner_mu": ("outer_component", "inner_component", "inner_feature"),
+            "inner_sigma": ("outer_component", "inner_component", "inner_feature"),
+            "inner_W": ("outer_component", "inner_component", "inner_feature", "inner_rank"),
+            "inner_L": ("outer_component", "inner_component", "inner_feature", "inner_feature2"),
+        }
+        if self.nested_:
+            out["inner_weights"] = (
+                torch.exp(_log_pi(d.get("inner_beta"), self.K2_, (S, self.K1_))).numpy(),
+                ("outer_component", "inner_component"),
+            )
+        for name, value in d.items():
+            if name in dims:
+                out[name] = (value.numpy(), dims[name])
+        return out
+
+
+def _rank_by_key(mass: np.ndarray, weighted_key: np.ndarray, tiny: float) -> np.ndarray:
+    """Name index of each component: used components (mass > tiny) by increasing mean key, then the rest."""
+    used = mass > tiny
+    mean_key = np.where(used, weighted_key / np.where(used, mass, 1.0), np.inf)
+    order = np.lexsort((np.arange(len(mass)), mean_key))
+    names = np.empty(len(mass), dtype=int)
+    names[order] = np.arange(len(mass))
+    return names
