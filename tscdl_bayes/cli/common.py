@@ -9,7 +9,10 @@ from typing import Any
 
 from tscdl_bayes.errors import InputError
 
-__all__ = ["add_data_options", "load_data", "parse_overrides", "SYNTHETIC_CONDITIONS"]
+__all__ = [
+    "add_data_options", "add_thread_option", "set_threads", "load_data", "parse_overrides", "check_out",
+    "SYNTHETIC_CONDITIONS",
+]
 
 #: the paper's four synthetic conditions (Section V-C.1) by name
 SYNTHETIC_CONDITIONS = {
@@ -28,6 +31,23 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
                    help="z-score each demo's kinematic columns on its own before anything else")
     g.add_argument("--kinematics", choices=("slave", "master", "all"), default="slave",
                    help="JIGSAWS columns: the 38 slave (PSM) columns (default, as the paper), master, or all 76")
+
+
+def add_thread_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--threads", type=int, default=1, metavar="N",
+                   help="CPU threads for torch and BLAS (default 1: the models work on many small matrices, where "
+                        "more threads cost more than they give; raise it for states of hundreds of dimensions)")
+
+
+def set_threads(n: int):
+    """Limit torch and BLAS to ``n`` threads; returns the threadpoolctl limiter (keep it alive)."""
+    if n < 1:
+        raise InputError("--threads", f"must be at least 1, got {n}")
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(n)
+    return threadpool_limits(limits=n)
 
 
 def load_data(args: argparse.Namespace, window: int = 3):

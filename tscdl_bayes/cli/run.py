@@ -6,7 +6,9 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, add_data_options, check_out, load_data, parse_overrides
+from tscdl_bayes.cli.common import (
+    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+)
 
 __all__ = ["add_parser", "main"]
 
@@ -48,6 +50,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the paper's condition to generate (default noise-free)")
     g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
     add_data_options(p)
+    add_thread_option(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
     return p
@@ -59,6 +62,7 @@ def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.report.outputs import describe_run, write_outputs
 
     started = time.perf_counter()
+    _limits = set_threads(args.threads)  # noqa: F841 (kept alive for the run)
     check_out(args.out, data=args.data)
     preset = load_model(args.model)
     overrides = parse_overrides(args.overrides)

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import add_data_options, check_out, load_data
+from tscdl_bayes.cli.common import add_data_options, add_thread_option, check_out, load_data, set_threads
 
 __all__ = ["add_parser", "main"]
 
@@ -24,6 +24,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--fit", type=Path, required=True, metavar="OUT", help="output folder of a finished 'tscdl run'")
     p.add_argument("--out", type=Path, required=True, metavar="NEWOUT", help="output folder")
     add_data_options(p)
+    add_thread_option(p)
     return p
 
 
@@ -32,6 +33,7 @@ def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.segmenter import load_fitted
 
     started = time.perf_counter()
+    _limits = set_threads(args.threads)  # noqa: F841 (kept alive for the run)
     check_out(args.out, data=args.data)
     segmenter = load_fitted(args.fit)
     window = int(getattr(segmenter.changepoints_, "window", 3) or 3)

@@ -5,8 +5,8 @@ Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets). Groups:
 - ``posterior`` (chain = 1, draw = S): the change-point model's globals (``global_draws``: stick weights, component
   means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the SLDS), the transition-state
   mixture's globals (prefixed ``ts_``), and from the S joint regime-path draws: per cluster ``cluster_survives``
-  and ``cluster_coverage``, per predicted transition ``transition_time`` (frame, 1-based; NaN in draws without it)
-  and ``transition_exists``.
+  and ``cluster_coverage``, per predicted transition (dim ``transition_id``, e.g. ``demo01:K2@22``)
+  ``transition_time`` (frame, 1-based; NaN in draws without it) and ``transition_exists``.
 - ``sample_stats``: ``elbo`` per restart and step (NaN-padded), and ``elbo_ts`` for the transition-state mixture.
 - ``observed_data``: the states x(t) the model saw, with each row's demo and 1-based frame as coordinates.
 
@@ -60,12 +60,12 @@ def _variables(segmenter, result: SegmentationResult, seed: int) -> tuple[dict, 
     times = np.full((S, len(stage.transitions)), np.nan)
     for j, (draws, t) in enumerate(stage.event_draws):
         times[draws, j] = t + 1.0
-    variables["transition_time"] = (times, ("transition",))
-    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition",))
+    variables["transition_time"] = (times, ("transition_id",))
+    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
     coords = {
         "cluster": list(pr.clusters),
-        "transition": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
-        "transition_demo": ("transition", [t.demo for t in stage.transitions]),
+        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
+        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
     }
     return variables, coords
 

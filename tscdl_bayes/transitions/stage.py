@@ -7,7 +7,10 @@ Given a :class:`RegimePosterior` (S joint draws of each demo's regime path; S = 
    one joint draw per regime-path draw (steps 9-13);
 3. the weighted pruning rule is applied per draw (steps 14-16, Section IV-D), giving P(survives) per cluster;
 4. per demo, the candidates kept in their draw are grouped in time into events (:mod:`events`): P(exists) is the
-   fraction of draws with the event, and its time has a posterior mean and credible interval. An event's cluster
+   fraction of draws with the event, and its time has a posterior mean and credible interval. ``interval_pad``
+   frames are added on each side of the interval for models that see the data through windows: a window of
+   length w straddles a boundary for w - 1 frames, so which frame the draws call the change is only resolved to
+   within the window's half-width, whatever the posterior's certainty about the window sequence. An event's cluster
    is the one most of its draws put it in (``p_cluster`` in the diagnostics says how sure that is).
 
 For the point estimate every kept candidate is a transition, and probabilities and intervals stay unknown (NaN).
@@ -41,6 +44,7 @@ class StageSettings:
     min_p: float = 0.05
     event_method: str = "kmeans"
     min_gap: int = 0
+    interval_pad: int = 0
 
 
 @dataclass
@@ -117,8 +121,8 @@ def summarise(
                     cluster=str(name),
                     p_exists=float(ev.p),
                     t_mean=ev.mean,
-                    t_lo=ev.lo,
-                    t_hi=ev.hi,
+                    t_lo=max(0.0, ev.lo - settings.interval_pad),
+                    t_hi=min(float(space.lengths[i] - 1), ev.hi + settings.interval_pad),
                 )
             )
     clusters = []

@@ -1,0 +1,105 @@
+"""End to end: the Bayesian TSC (bayes-dpgmm) on the paper's synthetic task, through the preset and the CLI."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from tscdl_bayes.cli import main as cli
+from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS
+from tscdl_bayes.config import load_model
+from tscdl_bayes.data.synthetic import synthesize
+from tscdl_bayes.metrics import boundary_scores_many, interval_scores
+
+
+def _fit(seed=0, **condition):
+    task = synthesize(6, seed=seed, **condition)
+    seg = load_model("bayes-dpgmm").build(random_state=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = seg.fit(task.demos)
+    return task, seg, result
+
+
+@pytest.fixture(scope="module")
+def noise_free():
+    return _fit(0)
+
+
+def test_four_transitions_per_demo_with_p_exists_over_half(noise_free):
+    task, _, result = noise_free
+    pred = result.predicted_frames(min_p=0.5)
+    for d in task.demos.ids:
+        assert len(pred[d]) == 4, (d, pred[d], task.truth[d])
+    f1 = boundary_scores_many([task.truth[d] for d in task.demos.ids], [pred[d] for d in task.demos.ids], tol=3).f1
+    assert f1 >= 0.9
+
+
+def test_probabilities_and_intervals_are_well_formed(noise_free):
+    _, _, result = noise_free
+    assert result.is_bayesian and result.n_draws == 200
+    for d, p in result.p_transition.items():
+        q = p[np.isfinite(p)]
+        assert len(q) and np.all((q >= 0) & (q <= 1))
+    for t in result.transitions:
+        assert 0 <= t.p_exists <= 1
+        assert t.t_lo <= t.t_mean <= t.t_hi
+        assert t.t_lo <= t.frame <= t.t_hi
+    for c in result.clusters:
+        # (a mean may fall outside a central interval: a cluster in 1 of 200 draws has mean 0.005, interval [0, 0])
+        assert 0 <= c.p_survives <= 1 and 0 <= c.coverage_lo <= c.coverage_hi <= 1 and 0 <= c.coverage <= 1
+
+
+def test_same_seed_same_output(noise_free):
+    task, _, result = noise_free
+    _, _, again = _fit(0)
+    assert again.to_frame().equals(result.to_frame())
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_across_the_four_conditions_and_stay_sharp():
+    """The headline figures: 90% intervals contain >= 85% of true transitions, mean width <= 6 frames."""
+    n_true = n_cov = 0
+    widths = []
+    for name, condition in SYNTHETIC_CONDITIONS.items():
+        task, _, result = _fit(1, **condition)
+        ids = task.demos.ids
+        rows = {d: result.transitions_for(d, 0.5) for d in ids}
+        cov = interval_scores(
+            [task.truth[d] for d in ids], [[t.frame for t in rows[d]] for d in ids],
+            [[t.t_lo for t in rows[d]] for d in ids], [[t.t_hi for t in rows[d]] for d in ids], tol=3,
+        )
+        n_true += cov.n_true
+        n_cov += cov.n_covered
+        widths.append(cov.mean_width)
+    assert n_cov / n_true >= 0.85, (n_cov, n_true)
+    assert np.nanmean(widths) <= 6.0, widths
+
+
+def test_cli_writes_posterior_nc_that_arviz_reads(tmp_path):
+    az = pytest.importorskip("arviz")
+    out = tmp_path / "out"
+    assert cli(["run", "--model", "bayes-dpgmm", "--out", str(out), "--draws", "40", "--synthetic-demos", "4"]) == 0
+    header = (out / "transitions.csv").read_text().splitlines()[0].split(",")
+    assert header == ["demo", "frame", "cluster", "p_exists", "t_mean", "t_lo", "t_hi"]
+    idata = az.from_netcdf(out / "posterior.nc")
+    assert {"posterior", "sample_stats", "observed_data"} <= set(idata.groups())
+    post = idata.posterior
+    assert post.sizes["chain"] == 1 and post.sizes["draw"] == 40
+    assert "cluster_survives" in post and "transition_time" in post and "elbo" in idata.sample_stats
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        summary = az.summary(idata)
+        assert len(summary) > 0
+        import matplotlib
+
+        matplotlib.use("Agg")
+        axes = az.plot_trace(idata)
+        assert axes.size > 0
+    # and the saved fit segments new demonstrations
+    new = tmp_path / "new"
+    assert cli(["synth", str(new), "--demos", "3", "--seed", "5", "--control-noise", "0.01"]) == 0
+    assert cli(["segment", str(new), "--fit", str(out), "--out", str(tmp_path / "seg")]) == 0
+    assert (tmp_path / "seg" / "transitions.csv").exists()
