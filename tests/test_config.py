@@ -204,3 +204,28 @@ def test_preset_settings_record_every_component():
     assert s["changepoints"]["class"] == "PointDPGMM" and s["changepoints"]["window"] == 3
     assert s["clusterer"]["class"] == "PointNestedClusterer" and s["clusterer"]["truncation2"] == 5
     assert s["rho"] == 0.5 and s["name"] == "tscdl-point"
+
+
+def test_tscdl_class_defaults_match_the_preset():
+    """Python users (TSCDL()) and CLI users (--model tscdl-point) get the same segmentation."""
+    from tscdl_bayes.data.synthetic import synthesize
+    from tscdl_bayes.segmenter import TSCDL
+
+    demos = synthesize(4, control_noise=0.05, seed=3).demos
+    a = TSCDL(random_state=0).fit(demos).to_frame()
+    b = load_model("tscdl-point").build(random_state=0).fit(demos).to_frame()
+    assert a.equals(b)
+
+
+def test_bayesian_classes_take_their_presets_defaults():
+    from tscdl_bayes.segmenter import SLDSTSC, BayesianTSC
+
+    for cls, name in ((BayesianTSC, "bayes-dpgmm"), (SLDSTSC, "slds")):
+        preset = load_model(name).build().get_params()
+        seg = cls(rho=0.7)
+        params = seg.get_params()
+        assert params["rho"] == 0.7
+        assert params["n_draws"] == preset["n_draws"] and params["min_gap"] == preset["min_gap"]
+        assert type(params["changepoints"]) is type(preset["changepoints"])
+    with pytest.raises(TypeError):
+        BayesianTSC(not_a_parameter=1)

@@ -135,6 +135,8 @@ class Segmenter:
     # -- parameters -------------------------------------------------------------------------------------------------
     def get_params(self) -> dict[str, Any]:
         sig = inspect.signature(type(self).__init__)
+        if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+            sig = inspect.signature(Segmenter.__init__)
         return {p: getattr(self, p) for p in sig.parameters if p != "self"}
 
     def settings(self) -> dict[str, Any]:
@@ -370,33 +372,30 @@ class TSCDL(Segmenter):
         )
 
 
-class BayesianTSC(Segmenter):
-    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture."""
+class _PresetSegmenter(Segmenter):
+    """A Segmenter whose defaults are those of a preset in models/ (so Python and the CLI agree)."""
 
-    def __init__(self, *, changepoints: ChangepointModel | None = None, clusterer: TransitionClusterer | None = None,
-                 n_draws: int = 200, **kwargs):
-        if changepoints is None:
-            from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
+    preset: str = ""
 
-            changepoints = BayesDPGMM()
-        if clusterer is None:
-            from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
+    def __init__(self, **params):
+        from tscdl_bayes.config import load_model
 
-            clusterer = BayesNestedClusterer()
-        super().__init__(changepoints=changepoints, clusterer=clusterer, n_draws=n_draws, **kwargs)
+        defaults = load_model(self.preset).build().get_params()
+        unknown = set(params) - set(defaults)
+        if unknown:
+            raise TypeError(f"{type(self).__name__} got unexpected parameters {sorted(unknown)}")
+        super().__init__(**{**defaults, **params})
 
 
-class SLDSTSC(Segmenter):
-    """TSC with the explicit switching linear dynamical system as its change-point model."""
+class BayesianTSC(_PresetSegmenter):
+    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture
+    (the ``bayes-dpgmm`` preset's settings; any Segmenter keyword overrides them)."""
 
-    def __init__(self, *, changepoints: ChangepointModel | None = None, clusterer: TransitionClusterer | None = None,
-                 n_draws: int = 200, **kwargs):
-        if changepoints is None:
-            from tscdl_bayes.changepoints.slds import SLDS
+    preset = "bayes-dpgmm"
 
-            changepoints = SLDS()
-        if clusterer is None:
-            from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
 
-            clusterer = BayesNestedClusterer()
-        super().__init__(changepoints=changepoints, clusterer=clusterer, n_draws=n_draws, **kwargs)
+class SLDSTSC(_PresetSegmenter):
+    """TSC with the explicit switching linear dynamical system as its change-point model (the ``slds`` preset's
+    settings; any Segmenter keyword overrides them)."""
+
+    preset = "slds"
