@@ -44,11 +44,14 @@ def _params_of(obj: Any) -> dict[str, Any]:
     return {p: getattr(obj, p) for p in sig.parameters if p != "self" and hasattr(obj, p)}
 
 
-def _with_seed(component: Any, seed: int | None) -> Any:
-    """A fresh copy of ``component`` whose ``random_state`` is the segmenter's seed (when it has one)."""
+def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -> Any:
+    """A fresh copy of ``component`` whose ``random_state`` is the segmenter's seed (when it has one), showing
+    progress bars when the segmenter asks for them."""
     comp = component.clone() if hasattr(component, "clone") else copy.deepcopy(component)
     if hasattr(comp, "random_state"):
         comp.random_state = seed
+    if progress is not None and hasattr(comp, "progress"):
+        comp.progress = progress
     return comp
 
 
@@ -169,11 +172,11 @@ class Segmenter:
         space = build_states(demos, self.modality, standardize=self.standardize)
         weights = demos.weights(self.weights)
         t1 = time.perf_counter()
-        cp = _with_seed(self.changepoints, self.random_state)
+        cp = _with_seed(self.changepoints, self.random_state, self.progress)
         cp.fit(space)
         posterior = cp.posterior(space, n_draws=int(self.n_draws), seed=self.random_state)
         t2 = time.perf_counter()
-        clusterer = _with_seed(self.clusterer, self.random_state)
+        clusterer = _with_seed(self.clusterer, self.random_state, self.progress)
         stage = transition_stage(posterior, space, clusterer, weights, self._stage_settings(), seed=self.random_state)
         t3 = time.perf_counter()
         result = SegmentationResult(

@@ -52,9 +52,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warnings(command: str):
+    """Show warnings as ``tscdl CMD: warning: ...`` lines (no source lines), once each."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        print(f"tscdl {command}: warning: {text}", file=file or sys.stderr)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = warnings.showwarning
+    warnings.showwarning = _one_line_warnings(args.command)
     try:
         code = args._main(args)
     except InputError as exc:
@@ -63,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"tscdl {args.command}: interrupted; finished work is kept (see the output folder)", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = previous
     return int(code or 0)
 
 

@@ -66,6 +66,17 @@ class SVIFit:
         return float(np.mean(tail)) if tail else float("inf")
 
 
+def _settled(losses: list[float], window: int, rtol: float) -> bool:
+    """Has the loss stopped improving? The mean of the last ``window`` losses improves on the previous window's by
+    less than ``rtol`` (relative) or by less than twice the standard error of that difference: a stochastic ELBO
+    (sampled guide, subsampled data) never stops moving, it stops improving beyond its own noise."""
+    recent = np.asarray(losses[-window:])
+    before = np.asarray(losses[-2 * window : -window])
+    gain = before.mean() - recent.mean()
+    noise = 2.0 * np.sqrt((recent.var(ddof=1) + before.var(ddof=1)) / window)
+    return bool(gain < max(rtol * max(1.0, abs(recent.mean())), noise))
+
+
 def run_svi(
     model: Callable,
     guide: Callable,
@@ -88,7 +99,8 @@ def run_svi(
 
     The learning rate decays geometrically from ``lr`` to ``lr_final`` over ``num_steps``. Convergence: after
     ``min_steps``, the mean loss over the last ``window`` steps improves on the previous window's by less than
-    ``rtol`` (relative, with the loss's scale). NaN losses stop the run as not converged.
+    ``rtol`` (relative, with the loss's scale) or by less than its own noise (``_settled``). NaN losses stop the
+    run as not converged.
     The param store is NOT cleared here: the caller initialises it (``pyro.param(..., init)``) before calling.
     """
     gamma = (lr_final / lr) ** (1.0 / max(1, num_steps)) if lr_final and lr_final < lr else 1.0
@@ -106,10 +118,7 @@ def run_svi(
             if not np.isfinite(value):
                 break
             if step + 1 >= max(min_steps, 2 * window) and (step + 1) % 10 == 0:
-                recent = np.mean(losses[-window:])
-                before = np.mean(losses[-2 * window : -window])
-                scale = max(1.0, abs(recent))
-                if before - recent < rtol * scale:
+                if _settled(losses, window, rtol):
                     converged = True
                     break
             if (step + 1) % 50 == 0:

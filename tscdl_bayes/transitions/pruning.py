@@ -22,6 +22,13 @@ __all__ = ["PruningResult", "coverage", "prune_draws", "outer_of"]
 LEVELS = ("inner", "outer")
 
 
+def natural_key(name: str) -> tuple:
+    """Sort ``K2`` before ``K10`` and ``K1.Z2`` before ``K1.Z10``."""
+    import re
+
+    return tuple(int(p) if p.isdigit() else p for p in re.split(r"(\d+)", str(name)))
+
+
 def outer_of(name: str) -> str:
     """``K2.Z1`` -> ``K2``."""
     return str(name).split(".")[0]
@@ -75,8 +82,8 @@ def prune_draws(
     weights = np.asarray(weights, dtype=float)
     labels = np.asarray(labels).astype(str)
     judged = labels if level == "inner" else np.array([outer_of(x) for x in labels], dtype=str)
-    clusters = sorted(set(labels.tolist()))
-    judged_names = sorted(set(judged.tolist()))
+    clusters = sorted(set(labels.tolist()), key=natural_key)
+    judged_names = sorted(set(judged.tolist()), key=natural_key)
     S, n_demo = max(n_draws, 1), len(weights)
     reach_j = np.zeros((S, len(judged_names), n_demo), dtype=bool)
     jindex = {c: k for k, c in enumerate(judged_names)}
