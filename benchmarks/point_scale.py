@@ -2,7 +2,8 @@
 
 Sizes: 8, 16 and 39 demos of ~1000 frames with a 38-d kinematic + 100-d visual state (synthetic, see
 _scale_data.py), modality K+Z. This is the baseline the Bayesian models are measured against
-(benchmarks/bayes_vs_point.py). Figures are measured in this run; the jackknife (N more fits) is run in full when
+(benchmarks/bayes_vs_point.py). Figures are measured in this run (each fit in its own child process, only the fit timed; peak memory is the
+child's resident high-water mark); the jackknife (N more fits) is run in full when
 it fits in --jackknife-budget seconds, otherwise the table says how many leave-one-out fits were measured and
 labels the total as projected from their mean.
 
@@ -14,25 +15,30 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _measure import measure  # noqa: E402
 from _scale_data import scale_demos  # noqa: E402
 
-from tscdl_bayes.metrics import boundary_scores_many  # noqa: E402
-from tscdl_bayes.segmenter import TSCDL  # noqa: E402
 
+def fit(n: int, frames: int, modality: str, leave_out: int | None = None):
+    """In the child: fit TSCDL on the n-demo set (or on it without demo ``leave_out``); return boundary F1."""
+    from threadpoolctl import threadpool_limits
 
-def measure(fn):
-    tracemalloc.start()
-    t = time.perf_counter()
-    out = fn()
-    seconds = time.perf_counter() - t
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return out, seconds, peak / 2**20
+    from tscdl_bayes.metrics import boundary_scores_many
+    from tscdl_bayes.segmenter import TSCDL
+
+    _limits = threadpool_limits(1)  # noqa: F841  (as the CLI's default --threads 1)
+    demos, truth = scale_demos(n, frames, seed=n)
+    if leave_out is not None:
+        demos = demos.without(leave_out)
+    start = time.perf_counter()
+    result = TSCDL(modality=modality, random_state=0).fit(demos)
+    seconds = time.perf_counter() - start
+    pf = result.predicted_frames()
+    return boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1, seconds
 
 
 def main(argv=None) -> int:
@@ -45,21 +51,17 @@ def main(argv=None) -> int:
     print(f"point-estimate TSC-DL, modality {args.modality}, ~{args.frames} frames/demo, 38-d kinematics + 100-d visual")
     print(f"{'demos':>5} {'frames':>7} {'fit s':>8} {'peak MB':>8} {'F1':>5} {'jackknife s':>14} {'jk peak MB':>10}")
     for n in args.sizes:
-        demos, truth = scale_demos(n, args.frames, seed=n)
-        model = TSCDL(modality=args.modality, random_state=0)
-        result, seconds, peak = measure(lambda: model.fit(demos))
-        pf = result.predicted_frames()
-        f1 = boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1
+        (f1, seconds), _, peak = measure(fit, n, args.frames, args.modality)
         # jackknife: N leave-one-out fits of the same model, within the budget
         done, jk_time, jk_peak = 0, 0.0, 0.0
         for i in range(n):
             if jk_time > args.jackknife_budget:
                 break
-            _, s, p = measure(lambda: TSCDL(modality=args.modality, random_state=0).fit(demos.without(i)))
+            (_, s), _, p = measure(fit, n, args.frames, args.modality, i)
             done, jk_time, jk_peak = done + 1, jk_time + s, max(jk_peak, p)
         total = seconds + jk_time
         jk = f"{total:.1f}" if done == n else f"~{seconds + jk_time / done * n:.0f} (proj., {done}/{n})"
-        print(f"{n:>5} {int(demos.n_frames.sum()):>7} {seconds:>8.1f} {peak:>8.0f} {f1:>5.2f} {jk:>14} {jk_peak:>10.0f}",
+        print(f"{n:>5} {n * args.frames:>7} {seconds:>8.1f} {peak:>8.0f} {f1:>5.2f} {jk:>14} {jk_peak:>10.0f}",
               flush=True)
     return 0
 

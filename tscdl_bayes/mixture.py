@@ -26,7 +26,11 @@ __all__ = ["DPGMMSettings", "fit_dpgmm", "relabel_by_order"]
 
 @dataclass
 class DPGMMSettings:
-    """Priors and truncation of one scikit-learn DP-GMM (all exposed in the model presets)."""
+    """Priors and truncation of one scikit-learn DP-GMM (all exposed in the model presets).
+
+    ``covariance_type`` is a scikit-learn type or ``auto``: full when there are at least 10 points per dimension,
+    else diagonal (transition states are few — about one per demo and cluster — and up to ~140-d, where a full
+    covariance per component cannot be estimated and every point becomes its own cluster)."""
 
     truncation: int = 20
     alpha: float = 1.0
@@ -41,8 +45,14 @@ class DPGMMSettings:
     init_params: str = "k-means++"
 
 
-def fit_dpgmm(X: np.ndarray, settings: DPGMMSettings, random_state: int | None = 0) -> tuple[np.ndarray, BayesianGaussianMixture, bool]:
+def fit_dpgmm(
+    X: np.ndarray, settings: DPGMMSettings, random_state: int | None = 0, reference_var: np.ndarray | None = None
+) -> tuple[np.ndarray, BayesianGaussianMixture, bool]:
     """Fit a DP-GMM to the rows of ``X``; return (hard labels, fitted mixture, converged).
+
+    The covariance prior is ``cov_prior_scale**2`` times ``reference_var`` (default: the per-column variance of
+    ``X``). A nested level passes the variance of the whole set, so that a subset's prior width is not shrunk to
+    the subset's own spread (which would split every subset again).
 
     The truncation is capped at the number of rows; with one row, or rows that are all identical, every row is
     one cluster (a mixture cannot be fitted and there is nothing to split).
@@ -51,23 +61,25 @@ def fit_dpgmm(X: np.ndarray, settings: DPGMMSettings, random_state: int | None =
     n, d = X.shape
     if n == 0:
         return np.zeros(0, dtype=int), None, True
-    spread = X.var(axis=0)
-    if n == 1 or np.all(spread <= 1e-12):
+    own = X.var(axis=0)
+    if n == 1 or np.all(own <= 1e-12):
         return np.zeros(n, dtype=int), None, True
+    spread = own if reference_var is None else np.asarray(reference_var, dtype=float)
     spread = np.where(spread > 1e-12, spread, max(float(spread.max()), 1e-12) * 1e-3)
     k = int(min(settings.truncation, n))
+    covariance_type = settings.covariance_type
+    if covariance_type == "auto":  # a full covariance needs many more points than dimensions
+        covariance_type = "full" if n >= 10 * d else "diag"
     cov_prior = settings.cov_prior_scale**2 * spread
-    if settings.covariance_type == "full":
+    if covariance_type in ("full", "tied"):
         covariance_prior = np.diag(cov_prior)
-    elif settings.covariance_type == "tied":
-        covariance_prior = np.diag(cov_prior)
-    elif settings.covariance_type == "diag":
+    elif covariance_type == "diag":
         covariance_prior = cov_prior
     else:  # spherical
         covariance_prior = float(cov_prior.mean())
     gm = BayesianGaussianMixture(
         n_components=k,
-        covariance_type=settings.covariance_type,
+        covariance_type=covariance_type,
         weight_concentration_prior_type="dirichlet_process",
         weight_concentration_prior=settings.alpha,
         degrees_of_freedom_prior=d + settings.dof_extra,

@@ -64,17 +64,50 @@ class TransitionClusterer:
 
 
 @dataclass
+class _Projection:
+    """Principal axes a level's mixture is fitted on (x -> (x - mean) @ axes.T)."""
+
+    mean: np.ndarray
+    axes: np.ndarray
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return (X - self.mean) @ self.axes.T
+
+
+def principal_projection(X: np.ndarray, points_per_dim: float) -> _Projection | None:
+    """The leading principal axes of ``X``, at most n / points_per_dim of them (None when X is small enough).
+
+    Transition states are few — about one per demo and transition — while a state may have ~140 dimensions; a
+    mixture over 8 points in 100 dimensions splits them into singletons whatever its prior, because every
+    dimension adds a little likelihood for a split. Fitting each level on at most one dimension per
+    ``points_per_dim`` points keeps what separates the clusters (their largest variance) and drops the rest.
+    """
+    n, d = X.shape
+    k = max(1, int(n // points_per_dim))
+    if points_per_dim <= 0 or d <= k:
+        return None
+    mean = X.mean(axis=0)
+    _, _, vt = np.linalg.svd(X - mean, full_matrices=False)
+    return _Projection(mean, vt[:k])
+
+
+@dataclass
 class _Level:
     letter: str
     labels: np.ndarray
     mixture: object | None = field(repr=False, default=None)
     converged: bool = True
+    projection: _Projection | None = None
+
+    def features(self, X: np.ndarray) -> np.ndarray:
+        return X if self.projection is None else self.projection(X)
 
 
 class PointNestedClusterer(TransitionClusterer):
     """The paper's nested DP-GMM by scikit-learn: outer mixture (alpha1), then one inner mixture per outer cluster
     (alpha2). ``assign`` on the fitted candidates returns the fitted labels; on other data, the most probable
-    component at each level. The priors are those of :mod:`tscdl_bayes.mixture` (shared by both levels)."""
+    component at each level. The priors are those of :mod:`tscdl_bayes.mixture` (shared by both levels); each level
+    is fitted on at most n / ``points_per_dim`` principal axes of its data (``principal_projection``; 0 = all)."""
 
     def __init__(
         self,
@@ -84,10 +117,11 @@ class PointNestedClusterer(TransitionClusterer):
         alpha2: float = 1.0,
         truncation1: int = 10,
         truncation2: int = 5,
-        covariance_type: str = "full",
+        covariance_type: str = "auto",
         dof_extra: float = 2.0,
         cov_prior_scale: float = 0.3,
         reg_covar: float = 1e-3,
+        points_per_dim: float = 10.0,
         random_state: int | None = 0,
     ):
         self.order = order
@@ -99,6 +133,7 @@ class PointNestedClusterer(TransitionClusterer):
         self.dof_extra = dof_extra
         self.cov_prior_scale = cov_prior_scale
         self.reg_covar = reg_covar
+        self.points_per_dim = points_per_dim
         self.random_state = random_state
 
     def get_params(self) -> dict:
@@ -120,9 +155,11 @@ class PointNestedClusterer(TransitionClusterer):
         (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)
         m = A.shape[0]
         key = np.zeros(m) if order_key is None else np.asarray(order_key, dtype=float)
-        outer_raw, outer_gm, conv = fit_dpgmm(A, self._settings(1), self.random_state) if m else (np.zeros(0, int), None, True)
+        proj = principal_projection(A, self.points_per_dim) if m else None
+        Af = A if proj is None else proj(A)
+        outer_raw, outer_gm, conv = fit_dpgmm(Af, self._settings(1), self.random_state) if m else (np.zeros(0, int), None, True)
         outer_lab, outer_map = relabel_by_order(outer_raw, key) if m else (outer_raw, {})
-        self.outer_ = _Level(a_letter, outer_lab, outer_gm, conv)
+        self.outer_ = _Level(a_letter, outer_lab, outer_gm, conv, proj)
         self.outer_map_ = outer_map
         self.inner_: dict[int, _Level] = {}
         self.inner_maps_: dict[int, dict[int, int]] = {}
@@ -132,9 +169,11 @@ class PointNestedClusterer(TransitionClusterer):
             if B is None:
                 names[rows] = cluster_name(a_letter, int(a))
                 continue
-            raw, gm, conv_b = fit_dpgmm(B[rows], self._settings(2), self.random_state)
+            proj_b = principal_projection(B[rows], self.points_per_dim)
+            Bf, ref = (B[rows], B) if proj_b is None else (proj_b(B[rows]), proj_b(B))
+            raw, gm, conv_b = fit_dpgmm(Bf, self._settings(2), self.random_state, reference_var=ref.var(axis=0))
             lab, mapping = relabel_by_order(raw, key[rows])
-            self.inner_[int(a)] = _Level(b_letter, lab, gm, conv_b)
+            self.inner_[int(a)] = _Level(b_letter, lab, gm, conv_b, proj_b)
             self.inner_maps_[int(a)] = mapping
             for r, b in zip(rows, lab):
                 names[r] = cluster_name(a_letter, int(a), b_letter, int(b))
@@ -166,6 +205,6 @@ class PointNestedClusterer(TransitionClusterer):
             return np.zeros(len(X), dtype=int)
         # only components that hold fitted candidates have names; pick the most probable of those
         known = np.array(sorted(mapping))
-        proba = level.mixture.predict_proba(X)[:, known]
+        proba = level.mixture.predict_proba(level.features(X))[:, known]
         raw = known[np.argmax(proba, axis=1)]
         return np.array([mapping[int(v)] for v in raw], dtype=int)
