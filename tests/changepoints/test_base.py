@@ -1,11 +1,11 @@
-"""The change-point contract: RegimePosterior, absorb_short_runs, scikit-learn style parameters."""
+"""The change-point contract: RegimePosterior, scikit-learn style parameters."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tscdl_bayes.changepoints.base import RegimePosterior, absorb_short_runs
+from tscdl_bayes.changepoints.base import RegimePosterior
 from tscdl_bayes.changepoints.point import PointDPGMM
 
 
@@ -83,54 +83,6 @@ def test_from_point_paths():
     np.testing.assert_array_equal(post.map_path[0], [0, 0, 1, 1, 1, 0])
     assert post.change_points(0, 0).tolist() == [2, 5]
     assert post.marginals is None
-
-
-# -- absorb_short_runs -------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "path, min_len, expected",
-    [
-        # flicker: a short run between two equal regimes takes their label
-        ([0, 0, 0, 1, 0, 0, 0], 2, [0, 0, 0, 0, 0, 0, 0]),
-        ([4, 4, 4, 1, 1, 4, 4, 4], 3, [4] * 8),
-        # a short run between two different regimes joins the earlier one
-        ([0, 0, 0, 2, 1, 1, 1], 2, [0, 0, 0, 0, 1, 1, 1]),
-        ([0, 0, 0, 2, 2, 1, 1, 1], 3, [0, 0, 0, 0, 0, 1, 1, 1]),
-        # edges join their only neighbour
-        ([2, 0, 0, 0], 2, [0, 0, 0, 0]),
-        ([0, 0, 0, 2], 2, [0, 0, 0, 0]),
-        ([5, 0, 0, 0, 1, 1, 1, 7], 2, [0, 0, 0, 0, 1, 1, 1, 1]),
-        # shortest first: the 1-run goes before the 2-run, and then the 2-run is between 0 and 3
-        ([0, 0, 0, 1, 2, 2, 3, 3, 3], 3, [0, 0, 0, 0, 0, 0, 3, 3, 3]),
-        # long enough already, or min_len <= 1: unchanged
-        ([0, 0, 1, 1, 2, 2], 2, [0, 0, 1, 1, 2, 2]),
-        ([0, 1, 0, 1], 1, [0, 1, 0, 1]),
-        # one run is left alone even when shorter than min_len
-        ([3, 3], 5, [3, 3]),
-        ([3], 5, [3]),
-        # two short runs: the first of equals is absorbed into the later neighbour
-        ([0, 1], 3, [1, 1]),
-    ],
-)
-def test_absorb_short_runs(path, min_len, expected):
-    assert absorb_short_runs(np.array(path), min_len).tolist() == expected
-
-
-def test_absorb_short_runs_does_not_modify_its_input():
-    path = np.array([0, 0, 0, 1, 0, 0])
-    out = absorb_short_runs(path, 2)
-    assert path.tolist() == [0, 0, 0, 1, 0, 0] and out.tolist() == [0] * 6
-    assert absorb_short_runs(path, 1) is not path
-
-
-def test_absorbed_path_has_only_long_runs():
-    rng = np.random.default_rng(3)
-    for _ in range(50):
-        path = rng.integers(0, 3, size=rng.integers(5, 40))
-        out = absorb_short_runs(path, 3)
-        change = np.flatnonzero(out[:-1] != out[1:]) + 1
-        runs = np.diff(np.concatenate([[0], change, [len(out)]]))
-        assert len(runs) == 1 or runs.min() >= 3
-        assert set(out.tolist()) <= set(path.tolist())
 
 
 # -- parameters --------------------------------------------------------------------------------------------------------

@@ -160,32 +160,3 @@ class ChangepointModel:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
 
-
-def absorb_short_runs(path: np.ndarray, min_len: int) -> np.ndarray:
-    """Merge regime runs shorter than ``min_len`` steps into a neighbour; returns a new path.
-
-    With a centred window of length w, the w - 1 windows that straddle a regime boundary mix states of both
-    regimes, and a mixture over windows may give them a component of their own: a run shorter than the window is
-    an artefact of the window, not a regime. A short run between two different regimes joins the earlier one (so
-    the transition state is the last frame of the run, the last state before the new regime); between two equal
-    regimes it takes their label (flicker); at either end of the path it joins its only neighbour. Runs are
-    absorbed shortest first until every run has at least ``min_len`` steps (or the path is one run).
-    """
-    path = np.asarray(path).copy()
-    if min_len <= 1 or len(path) < 2:
-        return path
-    while True:
-        change = np.flatnonzero(path[:-1] != path[1:]) + 1
-        starts = np.concatenate([[0], change])
-        ends = np.concatenate([change, [len(path)]])
-        lengths = ends - starts
-        if len(lengths) == 1 or lengths.min() >= min_len:
-            return path
-        k = int(np.argmin(lengths))  # shortest run (first of equals)
-        s, e = starts[k], ends[k]
-        if k == 0:
-            path[s:e] = path[e]
-        elif k == len(lengths) - 1:
-            path[s:e] = path[s - 1]
-        else:
-            path[s:e] = path[s - 1]  # the earlier neighbour (equal to the later one when it is flicker)

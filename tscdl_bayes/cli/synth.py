@@ -129,6 +129,6 @@ def _summary(task, out: Path) -> str:
     return (
         f"Wrote {len(task.demos)} synthetic demos ({task.demos.ids[0]}..{task.demos.ids[-1]}, {frames} frames each "
         f"at {s['rate_hz']:g} Hz; kinematics {columns}{' (y hidden)' if s['hide_y'] else ''}; {condition}; "
-        f"seed {s['seed']}) to {out}:{video} labels 1-4 per reach and 5 for the final {s['hold']}-frame hold; "
+        f"seed {s['seed']}) to {out}:{video} labels 1-4 per reach and 5 for the final hold (the last dwell + {s['hold']} frames); "
         f"{n_true} true transitions (4 per demo) in truth.csv as 1-based frames; settings in synth.json."
     )
