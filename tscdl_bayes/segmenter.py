@@ -85,6 +85,7 @@ class Segmenter:
         0 keeps the paper's raw rule (see transitions/candidates.py)
     interval_pad : frames added on each side of a transition's credible interval for the window's resolution
         (see transitions/stage.py); 0 for models that see single steps
+    fit_draws : the transition-state mixture is fitted on the candidates of this many evenly spaced draws (0: all)
     jackknife : also run the leave-one-out jackknife (Section IV-B)
     jackknife_method, alpha4 : temporal clustering of the jackknife's transitions (paper: DP-GMM, alpha4)
     random_state : one seed for every stage
@@ -108,6 +109,7 @@ class Segmenter:
         event_method: str = "kmeans",
         min_gap: int = 0,
         interval_pad: int = 0,
+        fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
         alpha4: float = 1.0,
@@ -128,6 +130,7 @@ class Segmenter:
         self.event_method = event_method
         self.min_gap = min_gap
         self.interval_pad = interval_pad
+        self.fit_draws = fit_draws
         self.jackknife = jackknife
         self.jackknife_method = jackknife_method
         self.alpha4 = alpha4
@@ -158,6 +161,7 @@ class Segmenter:
         return StageSettings(
             rho=self.rho, level=self.pruning_level, interval=self.interval, min_p=self.min_p,
             event_method=self.event_method, min_gap=self.min_gap, interval_pad=self.interval_pad,
+            fit_draws=self.fit_draws,
         )
 
     def _validate(self) -> None:
@@ -165,6 +169,9 @@ class Segmenter:
             raise InputError("interval", f"credible mass {self.interval} must be in (0, 1)", "use e.g. 0.9")
         if int(self.n_draws) < 1:
             raise InputError("n_draws", f"n_draws = {self.n_draws} must be at least 1")
+        if int(self.fit_draws) < 0:
+            raise InputError("fit_draws", f"fit_draws = {self.fit_draws} must be 0 (all draws) or more",
+                             "use e.g. 25")
 
     # -- fitting ------------------------------------------------------------------------------------------------------
     def _fit_core(self, demos: DemoSet) -> tuple[SegmentationResult, dict[str, Any]]:

@@ -3,8 +3,9 @@
 Given a :class:`RegimePosterior` (S joint draws of each demo's regime path; S = 1 for the point estimate):
 
 1. the change points of every draw are the candidate transition states (Algorithm 1, step 8);
-2. one nested clusterer is fitted to all candidates (each weighted 1/S) and assigns every candidate a cluster,
-   one joint draw per regime-path draw (steps 9-13);
+2. one nested clusterer is fitted to the candidates (each weighted 1/S; of at most ``fit_draws`` evenly spaced
+   draws, reweighted, since S draws are near-copies) and assigns every candidate a cluster, one joint draw per
+   regime-path draw (steps 9-13);
 3. the weighted pruning rule is applied per draw (steps 14-16, Section IV-D), giving P(survives) per cluster;
 4. per demo, the candidates kept in their draw are grouped in time into events (:mod:`events`): P(exists) is the
    fraction of draws with the event, and its time has a posterior mean and credible interval. ``interval_pad``
@@ -45,6 +46,7 @@ class StageSettings:
     event_method: str = "kmeans"
     min_gap: int = 0
     interval_pad: int = 0
+    fit_draws: int = 25
 
 
 @dataclass
@@ -70,11 +72,27 @@ def transition_stage(
     """Fit ``clusterer`` on the candidates of ``posterior`` and summarise (see the module docstring)."""
     cand = collect_candidates(posterior, space, settings.min_gap)
     if len(cand):
-        clusterer.fit(cand.kin, cand.vis, sample_weight=cand.weight, order_key=cand.rel_time)
+        fit_rows, n_fit_draws = _fit_rows(cand, settings.fit_draws)
+        clusterer.fit(cand.kin[fit_rows], cand.vis[fit_rows],
+                      sample_weight=cand.weight[fit_rows] * (cand.n_draws / n_fit_draws),
+                      order_key=cand.rel_time[fit_rows])
         labels = np.asarray(clusterer.assign(cand.kin, cand.vis, draw=cand.draw, seed=seed)).astype(str)
     else:
         labels = np.zeros(0, dtype=str)
     return summarise(cand, labels, space, weights, settings, clusterer=clusterer)
+
+
+def _fit_rows(cand: Candidates, fit_draws: int) -> tuple[np.ndarray, int]:
+    """Rows of the candidates of at most ``fit_draws`` evenly spaced draws (all rows when there are fewer draws),
+    and how many draws those are.
+
+    The pooled candidates of S draws are S near-copies of one set; the mixture's globals are learned as well from
+    a few dozen draws (each weighted S / fit_draws times more), at a fraction of the cost; every candidate is then
+    assigned by ``assign``."""
+    if fit_draws <= 0 or cand.n_draws <= fit_draws:
+        return np.arange(len(cand)), cand.n_draws
+    keep = np.unique(np.linspace(0, cand.n_draws - 1, fit_draws).round().astype(int))
+    return np.flatnonzero(np.isin(cand.draw, keep)), len(keep)
 
 
 def summarise(
