@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS
+from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, set_threads
 from tscdl_bayes.config import load_model
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.report.evaluate import evaluate
@@ -30,7 +30,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--demos", type=int, default=6)
     ap.add_argument("--target-noise", action="store_true")
+    ap.add_argument("--threads", type=int, default=1, help="torch and BLAS threads (1, as the CLI's default)")
     args = ap.parse_args(argv)
+    _limits = set_threads(args.threads)  # noqa: F841
     warnings.simplefilter("ignore")
     head = f"{'model':<12} {'condition':<14} {'F1':>5} {'frameNMI':>8} {'TS-NMI':>7} {'cover90':>7} {'width':>6} {'s/fit':>6}"
     print(f"synthetic task, modality K, {args.demos} demos, {args.seeds} seeds"

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,8 +46,8 @@ import pyro
 import pyro.distributions as dist
 import torch
 from pyro import poutine
-from pyro.infer import JitTraceEnum_ELBO, TraceEnum_ELBO, config_enumerate
-from pyro.infer.autoguide import AutoDelta, AutoNormal, init_to_median, init_to_value
+from pyro.infer import config_enumerate
+from pyro.infer.autoguide import init_to_median, init_to_value
 from pyro.ops.indexing import Vindex
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
@@ -59,7 +58,15 @@ from tscdl_bayes.inference.stickbreaking import (
     stick_breaking_log_weights,
     sticks_from_weights,
 )
-from tscdl_bayes.inference.svi import ConvergenceWarning, GuidePosterior, SVIFit, best_of, guide_posterior, run_svi
+from tscdl_bayes.inference.svi import (
+    GuidePosterior,
+    SVIFit,
+    auto_guide,
+    best_of,
+    guide_posterior,
+    make_elbo,
+    run_svi,
+)
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
 __all__ = [
@@ -502,21 +509,11 @@ class BayesDPGMM(ChangepointModel):
                 values["beta"] = initial_sticks(masses)
             if alpha_prior is not None:
                 values["alpha"] = torch.tensor(float(self.alpha), dtype=DTYPE)
-            init_fn = init_to_value(values=values, fallback=init_to_median)
-            blocked = poutine.block(model, hide=["z"])
-            guide = (
-                AutoNormal(blocked, init_loc_fn=init_fn, init_scale=self.init_scale)
-                if self.guide == "normal"
-                else AutoDelta(blocked, init_loc_fn=init_fn)
-            )
+            guide = auto_guide(model, ["z"], self.guide, init_to_value(values=values, fallback=init_to_median),
+                               self.init_scale)
             with _fast_float():
-                loss = (
-                    JitTraceEnum_ELBO(max_plate_nesting=1, ignore_jit_warnings=True)
-                    if self.jit
-                    else TraceEnum_ELBO(max_plate_nesting=1)
-                )
                 fit = run_svi(
-                    model, guide, Xt, loss=loss, num_steps=self.num_steps,
+                    model, guide, Xt, loss=make_elbo(1, jit=self.jit), num_steps=self.num_steps,
                     lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
                     desc=f"bayes-dpgmm restart {r + 1}", progress=self.progress, warn=False, seed=seed,
                 )
@@ -524,20 +521,9 @@ class BayesDPGMM(ChangepointModel):
             guides[seed] = guide_posterior(guide)
             return fit
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # JitTraceEnum_ELBO uses it
-            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm")
-        pyro.clear_param_store()
+        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm", hint="raise num_steps or lr")
         self.guide_ = guides[best.seed]
         self.converged_ = bool(best.converged)
-        if not best.converged:
-            warnings.warn(
-                f"bayes-dpgmm: the best of {len(fits)} restart(s) did not converge in {best.steps} steps "
-                f"(final ELBO {-best.final_loss:.4g}); raise num_steps or lr",
-                ConvergenceWarning,
-                stacklevel=2,
-            )
         med = self.guide_.median()
         self.weights_ = torch.exp(self._log_weights(med)).numpy()
         resp = torch.exp(self._log_resp(Xt, med))

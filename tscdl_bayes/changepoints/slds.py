@@ -389,9 +389,8 @@ class SLDS(ChangepointModel):
             )
 
         try:
-            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="SLDS SVI")
+            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="SLDS SVI")  # clears the store
         finally:
-            pyro.clear_param_store()
             self.__dict__.pop("_ref", None)
         self.params_ = self._unwhiten(best.params, refs[best.seed])
         self.init_ = inits[best.seed]

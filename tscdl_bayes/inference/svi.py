@@ -3,7 +3,9 @@
 ``run_svi`` runs one optimisation with ClippedAdam and an exponential learning-rate decay, stops when the smoothed
 ELBO stops improving, and says so (``SVIFit.converged``; a :class:`ConvergenceWarning` otherwise). ``best_of`` runs
 several restarts (each from its own initialisation) and keeps the one with the best final ELBO, returning every
-trace for the diagnostics. Nothing here knows a model: models pass their own model, guide and initialisation.
+trace for the diagnostics; ``auto_guide`` and ``make_elbo`` build the guide and loss every Pyro model here uses
+(discrete sites enumerated, never sampled). Nothing here knows a model: models pass their own model and
+initialisation.
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyro
 import torch
-from pyro.infer import SVI
+from pyro import poutine
+from pyro.infer import SVI, JitTrace_ELBO, JitTraceEnum_ELBO, Trace_ELBO, TraceEnum_ELBO
+from pyro.infer.autoguide import AutoDelta, AutoNormal
 from pyro.optim import ClippedAdam
 from torch.distributions import biject_to
 from tqdm.auto import tqdm
@@ -26,6 +30,8 @@ __all__ = [
     "SVIFit",
     "run_svi",
     "best_of",
+    "auto_guide",
+    "make_elbo",
     "seed_everything",
     "snapshot_params",
     "GuidePosterior",
@@ -138,29 +144,60 @@ def run_svi(
 
 
 def best_of(
-    fit_once: Callable[[int], SVIFit], restarts: int, seed: int | None, desc: str = "SVI"
+    fit_once: Callable[[int], SVIFit],
+    restarts: int,
+    seed: int | None,
+    desc: str = "SVI",
+    hint: str = "raise num_steps or check the data scale",
 ) -> tuple[SVIFit, list[SVIFit]]:
     """Run ``fit_once(seed_r)`` for ``restarts`` seeds derived from ``seed``; keep the best final ELBO.
 
-    ``fit_once`` must clear the param store and initialise its own parameters. Restarts whose loss is not finite
-    are discarded unless every restart failed.
+    ``fit_once`` must clear the param store and initialise its own parameters; the store is cleared again at the
+    end (keep what you need in the returned ``SVIFit`` or a :class:`GuidePosterior`). Restarts whose loss is not
+    finite are discarded unless every restart failed. Convergence is judged on the best restart only: one
+    :class:`ConvergenceWarning` (``desc``, steps, final ELBO and ``hint``) when it did not converge.
     """
     seeds = np.random.SeedSequence(seed).generate_state(max(1, restarts)).tolist()
     fits = []
-    for r, s in enumerate(seeds):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)  # judged on the best restart only
-            fits.append(fit_once(int(s)))
+    try:
+        for s in seeds:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # the Jit ELBOs trace the model
+                fits.append(fit_once(int(s)))
+    finally:
+        pyro.clear_param_store()
     finite = [f for f in fits if np.isfinite(f.final_loss)]
     best = min(finite or fits, key=lambda f: f.final_loss)
     if not best.converged:
         warnings.warn(
             f"{desc}: the best of {len(fits)} restart(s) did not converge in {best.steps} steps "
-            f"(final loss {best.final_loss:.4g}); raise num_steps or check the data scale",
+            f"(final ELBO {-best.final_loss:.4g}); {hint}",
             ConvergenceWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     return best, fits
+
+
+def auto_guide(model: Callable, hide: list[str], kind: str, init_loc_fn: Callable, init_scale: float = 0.1):
+    """``AutoNormal`` (``kind="normal"``: mean field) or ``AutoDelta`` (``"map"``) over ``model`` with the
+    enumerated discrete sites ``hide`` blocked from the guide."""
+    blocked = poutine.block(model, hide=list(hide))
+    if kind == "normal":
+        return AutoNormal(blocked, init_loc_fn=init_loc_fn, init_scale=init_scale)
+    return AutoDelta(blocked, init_loc_fn=init_loc_fn)
+
+
+def make_elbo(max_plate_nesting: int, *, enumerated: bool = True, jit: bool = False):
+    """The ELBO for a model whose discrete sites are enumerated (``TraceEnum_ELBO``) or already summed out in
+    closed form (``Trace_ELBO``); ``jit`` compiles it (the model must be shape-static)."""
+    if enumerated:
+        if jit:
+            return JitTraceEnum_ELBO(max_plate_nesting=max_plate_nesting, ignore_jit_warnings=True)
+        return TraceEnum_ELBO(max_plate_nesting=max_plate_nesting)
+    if jit:
+        return JitTrace_ELBO(max_plate_nesting=max_plate_nesting, ignore_jit_warnings=True)
+    return Trace_ELBO(max_plate_nesting=max_plate_nesting)
 
 
 @dataclass

@@ -28,15 +28,14 @@ the mean ``order_key`` of the fitted candidates (so ``K1`` is the earliest trans
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 import pyro
 import pyro.distributions as dist
 import torch
 from pyro import poutine
-from pyro.infer import JitTrace_ELBO, JitTraceEnum_ELBO, Trace_ELBO, TraceEnum_ELBO, config_enumerate
-from pyro.infer.autoguide import AutoDelta, AutoNormal, init_to_median, init_to_value
+from pyro.infer import config_enumerate
+from pyro.infer.autoguide import init_to_median, init_to_value
 from pyro.ops.indexing import Vindex
 
 from tscdl_bayes.changepoints.dpgmm import (
@@ -51,7 +50,15 @@ from tscdl_bayes.changepoints.dpgmm import (
 )
 from tscdl_bayes.errors import InputError
 from tscdl_bayes.inference.stickbreaking import dp_expected_clusters, stick_breaking_log_weights
-from tscdl_bayes.inference.svi import ConvergenceWarning, GuidePosterior, SVIFit, best_of, guide_posterior, run_svi
+from tscdl_bayes.inference.svi import (
+    GuidePosterior,
+    SVIFit,
+    auto_guide,
+    best_of,
+    guide_posterior,
+    make_elbo,
+    run_svi,
+)
 from tscdl_bayes.transitions.clustering import TransitionClusterer, cluster_name, split_levels
 
 __all__ = ["BayesNestedClusterer"]
@@ -287,20 +294,11 @@ class BayesNestedClusterer(TransitionClusterer):
             use_point = self.init == "point" or (self.init == "auto" and r == 0)
             values = self._init_values(As, Bs, w, n_eff, r - (self.init == "auto"), shifts, seed, rng,
                                        point_labels if use_point else None)
-            init_fn = init_to_value(values=values, fallback=init_to_median)
-            blocked = poutine.block(model, hide=["outer_z", "inner_z"])
-            guide = (
-                AutoNormal(blocked, init_loc_fn=init_fn, init_scale=self.init_scale)
-                if self.guide == "normal"
-                else AutoDelta(blocked, init_loc_fn=init_fn)
-            )
+            guide = auto_guide(model, ["outer_z", "inner_z"], self.guide,
+                               init_to_value(values=values, fallback=init_to_median), self.init_scale)
+            # equal weights: assignments enumerated; unequal: summed out in closed form, no discrete site left
+            loss = make_elbo(2, enumerated=equal, jit=self.jit)
             with _fast_float():
-                if equal:  # assignments enumerated
-                    loss = (JitTraceEnum_ELBO(max_plate_nesting=2, ignore_jit_warnings=True) if self.jit
-                            else TraceEnum_ELBO(max_plate_nesting=2))
-                else:  # assignments summed out in closed form: no discrete site left to enumerate
-                    loss = (JitTrace_ELBO(max_plate_nesting=2, ignore_jit_warnings=True) if self.jit
-                            else Trace_ELBO(max_plate_nesting=2))
                 fit = run_svi(
                     model, guide, *data, loss=loss, num_steps=self.num_steps,
                     lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
@@ -310,20 +308,10 @@ class BayesNestedClusterer(TransitionClusterer):
             guides[seed] = guide_posterior(guide)
             return fit
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # JitTraceEnum_ELBO uses it
-            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="nested clustering")
-        pyro.clear_param_store()
+        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="nested clustering",
+                             hint="raise num_steps")
         self.guide_ = guides[best.seed]
         self.converged_ = bool(best.converged)
-        if not best.converged:
-            warnings.warn(
-                f"nested clustering: the best of {len(fits)} restart(s) did not converge in {best.steps} steps; "
-                "raise num_steps",
-                ConvergenceWarning,
-                stacklevel=2,
-            )
         # names: components numbered by the mean order_key of the candidates they hold (posterior median globals)
         resp = torch.exp(self._log_joint(At, Bt, self.guide_.median())).numpy()  # (M, K1, K2)
         mass_ab = np.einsum("n,nab->ab", w, resp)
