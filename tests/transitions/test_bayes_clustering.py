@@ -176,3 +176,38 @@ def test_global_draws_diagnostics_and_pickle(fitted, data):
     pyro.clear_param_store()
     assert np.array_equal(loaded.assign(kin, vis, draw=np.zeros(len(kin), int), seed=2),
                           fitted.assign(kin, vis, draw=np.zeros(len(kin), int), seed=2))
+
+
+def _wide_correlated(n_demos=16, seed=0):
+    """3 transitions per demo whose 40-d kinematic and 100-d visual parts are linear lifts of a 2-d state, with
+    per-demo offsets and tiny noise (as stacked robot/CNN features are): one cluster per transition."""
+    rng = np.random.default_rng(seed)
+    lift_k, lift_z = rng.normal(size=(2, 40)), rng.normal(size=(2, 100))
+    centres = np.array([[-6.0, 0.0], [0.0, 6.0], [6.0, 0.0]])
+    kin, vis, truth = [], [], []
+    for _ in range(n_demos):
+        for c, centre in enumerate(centres):
+            x = centre + rng.uniform(-1, 1, size=2)
+            kin.append(x @ lift_k + 0.01 * rng.normal(size=40))
+            vis.append(x @ lift_z + 0.01 * rng.normal(size=100))
+            truth.append(c)
+    return np.array(kin), np.array(vis), np.array(truth)
+
+
+def test_wide_correlated_parts_are_not_split_by_demo():
+    """Without the principal axes a diagonal mixture counts 100 correlated dimensions as 100 pieces of evidence and
+    splits each transition's cluster by demo; with them every transition is one cluster reached by every demo."""
+    kin, vis, truth = _wide_correlated()
+    # pooled like 25 posterior draws of the same set: weights sum to one set's worth of candidates
+    S = 25
+    kin, vis, truth = np.tile(kin, (S, 1)), np.tile(vis, (S, 1)), np.tile(truth, S)
+    kin = kin + 0.01 * np.random.default_rng(1).normal(size=kin.shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        c = BayesNestedClusterer(num_steps=300, restarts=1, random_state=0).fit(
+            kin, vis, sample_weight=np.full(len(truth), 1.0 / S))
+    assert c.scaler_a_.projection.axes.shape == (4, 40)  # 48 candidates' worth -> 4 axes
+    assert c.scaler_b_.projection.axes.shape == (4, 100)
+    names = np.asarray(c.labels_)
+    assert len(np.unique(names)) == 3
+    assert adjusted_rand_score(truth, names) == 1.0

@@ -20,6 +20,10 @@ equal weights (the usual case) run the enumerated model under ``poutine.scale(w)
 model with the two sums over (a, b) written out: ``pyro.factor`` of w_n * logsumexp_ab(...), which is exactly what
 the enumeration computes (tests check the two agree).
 
+Each part is standardised and, as in the point clusterer, reduced to at most n / ``points_per_dim`` principal
+axes (n: the candidates' total weight, i.e. one demonstration set's worth of transitions): a diagonal Gaussian
+over 100 correlated visual dimensions counts the same evidence 100 times and splits every cluster by demo.
+
 The component blocks (priors, vectorised log-likelihoods, initialisation) are those of
 ``changepoints/dpgmm.py``. Cluster names are those of ``clustering.cluster_name`` (``K1``, ``K1.Z2``), numbered by
 the mean ``order_key`` of the fitted candidates (so ``K1`` is the earliest transition of the task).
@@ -59,7 +63,7 @@ from tscdl_bayes.inference.svi import (
     make_elbo,
     run_svi,
 )
-from tscdl_bayes.transitions.clustering import TransitionClusterer, cluster_name, split_levels
+from tscdl_bayes.transitions.clustering import TransitionClusterer, cluster_name, principal_projection, split_levels
 
 __all__ = ["BayesNestedClusterer"]
 
@@ -110,15 +114,21 @@ def _nested_model(A, B, K1, K2, prior_a, prior_b, alpha1, alpha2, scale, weight)
 
 
 class _Scaler:
-    """Weighted per-column standardisation (constant columns keep sd 1)."""
+    """Weighted per-column standardisation (constant columns keep sd 1), then at most n / points_per_dim
+    principal axes (``principal_projection``; none when the part is narrow enough or points_per_dim = 0)."""
 
-    def __init__(self, X: np.ndarray, w: np.ndarray):
+    def __init__(self, X: np.ndarray, w: np.ndarray, points_per_dim: float = 0.0, n: float | None = None):
         self.mean = np.average(X, axis=0, weights=w)
         sd = np.sqrt(np.average((X - self.mean) ** 2, axis=0, weights=w))
         self.scale = np.where(sd > 1e-12 * max(1.0, float(np.abs(self.mean).max(initial=0.0))), sd, 1.0)
+        self.projection = principal_projection(self._standardise(X), points_per_dim, n=n, weights=w)
+
+    def _standardise(self, X: np.ndarray) -> np.ndarray:
+        return (np.asarray(X, dtype=float) - self.mean) / self.scale
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        return (np.asarray(X, dtype=float) - self.mean) / self.scale
+        Xs = self._standardise(X)
+        return Xs if self.projection is None else self.projection(Xs)
 
 
 class BayesNestedClusterer(TransitionClusterer):
@@ -142,6 +152,8 @@ class BayesNestedClusterer(TransitionClusterer):
         surplus clusters well at this size, while SVI refines but rarely merges two clusters it starts apart),
         ``kmeans`` (k-means++ at each level, counts from the DP prior's expected number, varied over restarts) or
         ``auto`` (default: the first restart from ``point``, the others from ``kmeans``; the best ELBO wins)
+    points_per_dim : each level is fitted on at most n / points_per_dim principal axes of its standardised part
+        (``clustering.principal_projection``; 0 = all dimensions)
     num_steps, lr, lr_final, tol, min_steps, restarts, init_scale : the SVI fit (``inference.svi``)
     jit : compile the ELBO (``JitTraceEnum_ELBO``), ~4x faster per step on these small models
     random_state : seed of the fit
@@ -163,6 +175,7 @@ class BayesNestedClusterer(TransitionClusterer):
         factor_scale: float = 1.0,
         guide: str = "normal",
         init: str = "auto",
+        points_per_dim: float = 10.0,
         num_steps: int = 300,
         lr: float = 0.05,
         lr_final: float = 0.005,
@@ -187,6 +200,7 @@ class BayesNestedClusterer(TransitionClusterer):
         self.factor_scale = factor_scale
         self.guide = guide
         self.init = init
+        self.points_per_dim = points_per_dim
         self.num_steps = num_steps
         self.lr = lr
         self.lr_final = lr_final
@@ -257,11 +271,12 @@ class BayesNestedClusterer(TransitionClusterer):
                 {"elbo": [], "converged": True, "steps": 0, "seconds": time.perf_counter() - start}
             )
             return self
-        self.scaler_a_ = _Scaler(A, w if w.sum() > 0 else np.ones(M))
+        wf = w if w.sum() > 0 else np.ones(M)
+        self.scaler_a_ = _Scaler(A, wf, self.points_per_dim, n=float(w.sum()) or M)
         As = self.scaler_a_(A)
         Bs = None
         if B is not None:
-            self.scaler_b_ = _Scaler(B, w if w.sum() > 0 else np.ones(M))
+            self.scaler_b_ = _Scaler(B, wf, self.points_per_dim, n=float(w.sum()) or M)
             Bs = self.scaler_b_(B)
         K1 = int(max(1, min(self.truncation1, M)))
         K2 = int(max(1, min(self.truncation2, M))) if B is not None else 1
@@ -281,7 +296,7 @@ class BayesNestedClusterer(TransitionClusterer):
         )
         data = (At,) if Bt is None else (At, Bt)
         n_eff = max(1.0, float(w.sum()) / max(float(w.max()), 1e-12))  # candidates per unit weight
-        point_labels = self._point_labels(A, B) if self.init in ("point", "auto") else None
+        point_labels = self._point_labels(As, Bs, w) if self.init in ("point", "auto") else None
         guides: dict[int, GuidePosterior] = {}
         counter = iter(range(10**6))
         shifts = [0, 1, -1, 2, -2]
@@ -337,13 +352,27 @@ class BayesNestedClusterer(TransitionClusterer):
         )
         return self
 
-    def _point_labels(self, A, B):
+    def _point_labels(self, A, B, w):
+        """Initial labels from the scikit-learn nested clustering, fitted on one set's worth of candidates.
+
+        Candidates pooled over draws are near-copies weighing sum(w) candidates in all; the point clusterer has no
+        weights and would read 25 copies as 25 times the evidence (and split), so it is fitted on round(sum(w))
+        rows drawn in proportion to w, and every candidate is then assigned to its most probable cluster."""
         from tscdl_bayes.transitions.clustering import PointNestedClusterer
 
         pc = PointNestedClusterer(order="kinematic-first", alpha1=self.alpha1, alpha2=self.alpha2,
                                   truncation1=self.truncation1, truncation2=self.truncation2,
                                   covariance_type="spherical", random_state=self.random_state)
-        names = pc.fit(A, B).labels_
+        M = A.shape[0]
+        n = int(round(float(w.sum()) / max(float(w.max()), 1e-12)))  # rows the weights stand for, at most M
+        n_set = int(np.clip(round(float(w.sum())), 2, M))
+        if n_set < n:
+            rng = np.random.default_rng(np.random.SeedSequence(self.random_state).generate_state(1)[0])
+            rows = np.sort(rng.choice(M, size=n_set, replace=False, p=w / w.sum()))
+            pc.fit(A[rows], None if B is None else B[rows])
+            names = pc.assign(A, B)
+        else:
+            names = pc.fit(A, B).labels_
         outer = np.array([str(n).split(".")[0] for n in names])
         inner = np.array([str(n) for n in names])
         return np.unique(outer, return_inverse=True)[1], np.unique(inner, return_inverse=True)[1]

@@ -74,20 +74,29 @@ class _Projection:
         return (X - self.mean) @ self.axes.T
 
 
-def principal_projection(X: np.ndarray, points_per_dim: float) -> _Projection | None:
+def principal_projection(
+    X: np.ndarray, points_per_dim: float, n: float | None = None, weights: np.ndarray | None = None
+) -> _Projection | None:
     """The leading principal axes of ``X``, at most n / points_per_dim of them (None when X is small enough).
+
+    ``n`` is the number of points the data stands for (default: its rows; pooled posterior draws are near-copies
+    of one set, so their total weight is the count); ``weights`` weight the rows' mean and covariance.
 
     Transition states are few — about one per demo and transition — while a state may have ~140 dimensions; a
     mixture over 8 points in 100 dimensions splits them into singletons whatever its prior, because every
     dimension adds a little likelihood for a split. Fitting each level on at most one dimension per
     ``points_per_dim`` points keeps what separates the clusters (their largest variance) and drops the rest.
     """
-    n, d = X.shape
-    k = max(1, int(n // points_per_dim))
-    if points_per_dim <= 0 or d <= k:
+    rows, d = X.shape
+    n = rows if n is None else n
+    if points_per_dim <= 0:
         return None
-    mean = X.mean(axis=0)
-    _, _, vt = np.linalg.svd(X - mean, full_matrices=False)
+    k = max(1, int(n // points_per_dim))
+    if d <= k:
+        return None
+    w = np.ones(rows) if weights is None else np.asarray(weights, dtype=float)
+    mean = np.average(X, axis=0, weights=w)
+    _, _, vt = np.linalg.svd(np.sqrt(w / w.sum())[:, None] * (X - mean), full_matrices=False)
     return _Projection(mean, vt[:k])
 
 
