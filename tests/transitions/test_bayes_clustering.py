@@ -205,7 +205,7 @@ def test_wide_correlated_parts_are_not_split_by_demo():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         c = BayesNestedClusterer(num_steps=300, restarts=1, random_state=0).fit(
-            kin, vis, sample_weight=np.full(len(truth), 1.0 / S))
+            kin, vis, sample_weight=np.full(len(truth), 1.0 / S), draw=np.repeat(np.arange(S), len(truth) // S))
     assert c.scaler_a_.projection.axes.shape == (4, 40)  # 48 candidates' worth -> 4 axes
     assert c.scaler_b_.projection.axes.shape == (4, 100)
     names = np.asarray(c.labels_)

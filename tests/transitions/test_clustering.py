@@ -118,3 +118,33 @@ def test_cluster_name():
     assert cluster_name("K", 0) == "K1"
     assert cluster_name("K", 1, "Z", 0) == "K2.Z1"
     assert cluster_name("Z", 2, "K", 3) == "Z3.K4"
+
+
+def test_typical_draw_rows():
+    from tscdl_bayes.transitions.clustering import typical_draw_rows
+
+    assert typical_draw_rows(None, 10) is None
+    assert typical_draw_rows(np.zeros(10, int), 10) is None  # one draw: the point estimate
+    draw = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2, 3, 3, 3])  # counts 3, 2, 4, 3: median 3, first such draw is 0
+    np.testing.assert_array_equal(typical_draw_rows(draw, 12), [0, 1, 2])
+    np.testing.assert_array_equal(typical_draw_rows(np.array([5, 5, 7, 7, 7]), 5), [0, 1])
+
+
+def test_pooled_near_copies_are_clustered_as_one_set():
+    """25 near-copies of a set (candidates of 25 posterior draws) are one set's evidence: read as data the mixtures
+    would see 25x the points and split; fitted on one draw, every copy gets the single set's cluster."""
+    kin, vis, key, group = _nested()
+    S = 25
+    rng = np.random.default_rng(3)
+    K = np.tile(kin, (S, 1)) + 0.05 * rng.normal(size=(S * len(kin), kin.shape[1]))
+    V = np.tile(vis, (S, 1)) + 0.05 * rng.normal(size=(S * len(vis), vis.shape[1]))
+    K[: len(kin)], V[: len(vis)] = kin, vis  # draw 0 is the set itself
+    draw = np.repeat(np.arange(S), len(kin))
+    single = PointNestedClusterer(random_state=0).fit(kin, vis, order_key=key)
+    pooled = PointNestedClusterer(random_state=0).fit(K, V, sample_weight=np.full(len(K), 1 / S),
+                                                      order_key=np.tile(key, S), draw=draw)
+    assert len(pooled.labels_) == len(K)
+    assert len(np.unique(single.labels_)) == 4
+    for s in range(S):  # every draw's copy is clustered as the set
+        np.testing.assert_array_equal(pooled.labels_[draw == s], single.labels_)
+    np.testing.assert_array_equal(pooled.assign(K, V), pooled.labels_)

@@ -244,7 +244,7 @@ class BayesNestedClusterer(TransitionClusterer):
         )
 
     # -- fit -----------------------------------------------------------------------------------------------------------
-    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "BayesNestedClusterer":
+    def fit(self, kin, vis, sample_weight=None, order_key=None, draw=None) -> "BayesNestedClusterer":
         if self.guide not in ("normal", "map"):
             raise InputError("guide", f"unknown guide {self.guide!r}", "use normal or map")
         if self.init not in ("kmeans", "point", "auto"):
@@ -296,7 +296,7 @@ class BayesNestedClusterer(TransitionClusterer):
         )
         data = (At,) if Bt is None else (At, Bt)
         n_eff = max(1.0, float(w.sum()) / max(float(w.max()), 1e-12))  # candidates per unit weight
-        point_labels = self._point_labels(As, Bs, w) if self.init in ("point", "auto") else None
+        point_labels = self._point_labels(As, Bs, draw) if self.init in ("point", "auto") else None
         guides: dict[int, GuidePosterior] = {}
         counter = iter(range(10**6))
         shifts = [0, 1, -1, 2, -2]
@@ -352,27 +352,15 @@ class BayesNestedClusterer(TransitionClusterer):
         )
         return self
 
-    def _point_labels(self, A, B, w):
-        """Initial labels from the scikit-learn nested clustering, fitted on one set's worth of candidates.
-
-        Candidates pooled over draws are near-copies weighing sum(w) candidates in all; the point clusterer has no
-        weights and would read 25 copies as 25 times the evidence (and split), so it is fitted on round(sum(w))
-        rows drawn in proportion to w, and every candidate is then assigned to its most probable cluster."""
+    def _point_labels(self, A, B, draw):
+        """Initial labels from the scikit-learn nested clustering (fitted on one typical draw's candidates,
+        ``clustering.typical_draw_rows``, and assigning every candidate)."""
         from tscdl_bayes.transitions.clustering import PointNestedClusterer
 
         pc = PointNestedClusterer(order="kinematic-first", alpha1=self.alpha1, alpha2=self.alpha2,
                                   truncation1=self.truncation1, truncation2=self.truncation2,
                                   covariance_type="spherical", random_state=self.random_state)
-        M = A.shape[0]
-        n = int(round(float(w.sum()) / max(float(w.max()), 1e-12)))  # rows the weights stand for, at most M
-        n_set = int(np.clip(round(float(w.sum())), 2, M))
-        if n_set < n:
-            rng = np.random.default_rng(np.random.SeedSequence(self.random_state).generate_state(1)[0])
-            rows = np.sort(rng.choice(M, size=n_set, replace=False, p=w / w.sum()))
-            pc.fit(A[rows], None if B is None else B[rows])
-            names = pc.assign(A, B)
-        else:
-            names = pc.fit(A, B).labels_
+        names = pc.fit(A, B, draw=draw).labels_
         outer = np.array([str(n).split(".")[0] for n in names])
         inner = np.array([str(n) for n in names])
         return np.unique(outer, return_inverse=True)[1], np.unique(inner, return_inverse=True)[1]

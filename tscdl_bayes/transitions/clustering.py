@@ -6,10 +6,11 @@ original code (``order="visual-first"``). With one modality there is one level.
 
 Every clusterer keeps the same small interface, so the point estimate and the Pyro mixture are interchangeable:
 
-- ``fit(kin, vis, sample_weight=None, order_key=None) -> self``: ``kin`` (M, dk) / ``vis`` (M, dv) are the two
-  parts of the M candidate transition states (either may be ``None`` or zero-width); ``sample_weight`` weights the
-  candidates (1/S for candidates pooled over S posterior draws); ``order_key`` (e.g. relative time in the demo)
-  only decides the cluster names, so that ``K1`` is the earliest transition of the task.
+- ``fit(kin, vis, sample_weight=None, order_key=None, draw=None) -> self``: ``kin`` (M, dk) / ``vis`` (M, dv) are
+  the two parts of the M candidate transition states (either may be ``None`` or zero-width); ``sample_weight``
+  weights the candidates (1/S for candidates pooled over S posterior draws); ``order_key`` (e.g. relative time in
+  the demo) only decides the cluster names, so that ``K1`` is the earliest transition of the task; ``draw`` says
+  which posterior draw each candidate came from (``None``: one set).
 - ``assign(kin, vis, draw=None, seed=0) -> (M,) array of cluster names``: a cluster per candidate. A point
   clusterer returns its hard labels; a Bayesian one samples, using one joint draw of its globals per distinct value
   of ``draw`` (so that candidates of one regime-path draw see one consistent clustering).
@@ -56,11 +57,24 @@ def cluster_name(outer_letter: str, outer: int, inner_letter: str | None = None,
 class TransitionClusterer:
     """Interface of a transition-state clusterer (see the module docstring)."""
 
-    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "TransitionClusterer":  # pragma: no cover
+    def fit(self, kin, vis, sample_weight=None, order_key=None, draw=None) -> "TransitionClusterer":  # pragma: no cover
         raise NotImplementedError
 
     def assign(self, kin, vis, draw=None, seed: int | None = 0) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+
+def typical_draw_rows(draw, m: int) -> np.ndarray | None:
+    """The rows of one typical posterior draw: the first draw whose number of candidates is the median count
+    (None when there is one draw or none given)."""
+    if draw is None or m == 0:
+        return None
+    draw = np.asarray(draw).reshape(m)
+    values, counts = np.unique(draw, return_counts=True)
+    if len(values) < 2:
+        return None
+    median = np.sort(counts)[(len(counts) - 1) // 2]
+    return np.flatnonzero(draw == values[np.flatnonzero(counts == median)[0]])
 
 
 @dataclass
@@ -160,10 +174,30 @@ class PointNestedClusterer(TransitionClusterer):
             reg_covar=self.reg_covar,
         )
 
-    def fit(self, kin, vis, sample_weight=None, order_key=None) -> "PointNestedClusterer":
+    def fit(self, kin, vis, sample_weight=None, order_key=None, draw=None) -> "PointNestedClusterer":
+        """Fit the nested mixture; ``labels_`` names every candidate.
+
+        scikit-learn's mixtures take no weights, and candidates pooled over S posterior draws are S near-copies of
+        one set: read as data they would be S times the evidence and split clusters. So with several ``draw``
+        values the mixtures are fitted on the candidates of one typical draw (``typical_draw_rows``) and every
+        candidate is then assigned its most probable cluster; ``sample_weight`` is otherwise unused.
+        """
         (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)
         m = A.shape[0]
         key = np.zeros(m) if order_key is None else np.asarray(order_key, dtype=float)
+        sub = typical_draw_rows(draw, m)
+        if sub is not None:
+            self._fit_levels(A[sub], None if B is None else B[sub], key[sub], a_letter, b_letter)
+            self.labels_ = self.assign(kin, vis)
+        else:
+            self._fit_levels(A, B, key, a_letter, b_letter)
+        self._fit_shape = (A.shape, None if B is None else B.shape)
+        self._fit_data = (A, B)
+        return self
+
+    def _fit_levels(self, A, B, key, a_letter, b_letter) -> None:
+        m = A.shape[0]
+        self._fit_data = (A, B)
         proj = principal_projection(A, self.points_per_dim) if m else None
         Af = A if proj is None else proj(A)
         outer_raw, outer_gm, conv = fit_dpgmm(Af, self._settings(1), self.random_state) if m else (np.zeros(0, int), None, True)
@@ -188,9 +222,6 @@ class PointNestedClusterer(TransitionClusterer):
                 names[r] = cluster_name(a_letter, int(a), b_letter, int(b))
         self.labels_ = names
         self.converged_ = bool(conv and all(lv.converged for lv in self.inner_.values()))
-        self._fit_shape = (A.shape, None if B is None else B.shape)
-        self._fit_data = (A, B)
-        return self
 
     def assign(self, kin, vis, draw=None, seed: int | None = 0) -> np.ndarray:
         (A, a_letter), (B, b_letter) = split_levels(kin, vis, self.order)

@@ -75,7 +75,7 @@ def transition_stage(
         fit_rows, n_fit_draws = _fit_rows(cand, settings.fit_draws)
         clusterer.fit(cand.kin[fit_rows], cand.vis[fit_rows],
                       sample_weight=cand.weight[fit_rows] * (cand.n_draws / n_fit_draws),
-                      order_key=cand.rel_time[fit_rows])
+                      order_key=cand.rel_time[fit_rows], draw=cand.draw[fit_rows])
         labels = np.asarray(clusterer.assign(cand.kin, cand.vis, draw=cand.draw, seed=seed)).astype(str)
     else:
         labels = np.zeros(0, dtype=str)
