@@ -102,3 +102,13 @@ def test_console_entry_point(folder):
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.count("\n") == 1 and "missing: folder not found" in done.stderr
+
+
+def test_a_closed_pipe_is_not_an_error(folder):
+    """``tscdl describe DATA | head -1``: the reader leaves early; no traceback, exit 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "tscdl_bayes.cli", "describe", str(folder)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0
+    assert "Traceback" not in err and "BrokenPipe" not in err

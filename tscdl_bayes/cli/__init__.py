@@ -77,6 +77,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"tscdl {args.command}: interrupted; finished work is kept (see the output folder)", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``tscdl describe DATA | head``): not an error of ours
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's final flush does not fail again
+        return 0
     finally:
         warnings.showwarning = previous
     return int(code or 0)
