@@ -66,10 +66,12 @@ def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Pa
         ax.tick_params(labelsize=6)
     axes[0, 0].legend(fontsize=6, loc="upper right", ncol=3)
     title = f"{result.model}: predicted transitions (solid) and manual boundaries (dashed); frames 1-based"
+    if result.is_bayesian:
+        title += "\nshaded: credible interval of each transition; grey: P(transition after this frame), right axis"
     if len(result.demo_ids) > MAX_PANELS:
         title += f"; first {MAX_PANELS} of {len(result.demo_ids)} demos"
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    fig.tight_layout(rect=(0, 0, 1, 0.98 if "\n" not in title else 0.96))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
