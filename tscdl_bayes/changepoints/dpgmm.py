@@ -521,7 +521,8 @@ class BayesDPGMM(ChangepointModel):
             guides[seed] = guide_posterior(guide)
             return fit
 
-        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm", hint="raise num_steps or lr")
+        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm",
+                             hint="raise num_steps or lr")
         self.guide_ = guides[best.seed]
         self.converged_ = bool(best.converged)
         med = self.guide_.median()

@@ -271,12 +271,12 @@ class BayesNestedClusterer(TransitionClusterer):
                 {"elbo": [], "converged": True, "steps": 0, "seconds": time.perf_counter() - start}
             )
             return self
-        wf = w if w.sum() > 0 else np.ones(M)
-        self.scaler_a_ = _Scaler(A, wf, self.points_per_dim, n=float(w.sum()) or M)
+        wf, n_set = (w, float(w.sum())) if w.sum() > 0 else (np.ones(M), float(M))  # n_set: one set's worth
+        self.scaler_a_ = _Scaler(A, wf, self.points_per_dim, n=n_set)
         As = self.scaler_a_(A)
         Bs = None
         if B is not None:
-            self.scaler_b_ = _Scaler(B, wf, self.points_per_dim, n=float(w.sum()) or M)
+            self.scaler_b_ = _Scaler(B, wf, self.points_per_dim, n=n_set)
             Bs = self.scaler_b_(B)
         K1 = int(max(1, min(self.truncation1, M)))
         K2 = int(max(1, min(self.truncation2, M))) if B is not None else 1

@@ -191,13 +191,12 @@ class PointNestedClusterer(TransitionClusterer):
             self.labels_ = self.assign(kin, vis)
         else:
             self._fit_levels(A, B, key, a_letter, b_letter)
-        self._fit_shape = (A.shape, None if B is None else B.shape)
-        self._fit_data = (A, B)
+        self._fit_data = (A, B)  # assign() on exactly these candidates returns labels_
         return self
 
     def _fit_levels(self, A, B, key, a_letter, b_letter) -> None:
         m = A.shape[0]
-        self._fit_data = (A, B)
+        self._fit_data = (A, B)  # so that assign() on all candidates, after a fit on one draw, predicts
         proj = principal_projection(A, self.points_per_dim) if m else None
         Af = A if proj is None else proj(A)
         outer_raw, outer_gm, conv = fit_dpgmm(Af, self._settings(1), self.random_state) if m else (np.zeros(0, int), None, True)
