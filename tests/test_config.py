@@ -124,16 +124,17 @@ def test_unknown_keys_are_named(patch, key, tmp_path):
 @pytest.mark.parametrize(
     "section, key, value, expect",
     [
-        ("changepoints", "window", "3", "number"),
+        ("changepoints", "window", "3", "an integer"),
         ("changepoints", "window", 3.5, "integer"),
         ("changepoints", "alpha", "big", "number"),
-        ("changepoints", "basis", 1, "string"),
+        ("changepoints", "basis", 1, "one of difference, raw"),
         ("states", "standardize", 1, "true or false"),
-        ("states", "modality", 2, "string"),
+        ("states", "modality", 2, "one of K, Z, K+Z"),
         ("pruning", "rho", "high", "number"),
         ("pruning", "rho", True, "number"),
         ("posterior", "min_gap", 2.5, "integer"),
-        ("transitions", "order", ["kinematic-first"], "string"),
+        ("transitions", "order", ["kinematic-first"], "one of kinematic-first, visual-first"),
+        ("pruning", "rho", 1.5, "a number in [0, 1)"),
     ],
 )
 def test_wrong_types_are_named(section, key, value, expect):
@@ -153,10 +154,10 @@ def test_a_section_must_be_a_table():
 
 def test_ints_are_accepted_for_floats():
     data = _raw()
-    data["pruning"]["rho"] = 1
+    data["pruning"]["rho"] = 0
     data["changepoints"]["alpha"] = 2
     preset = ModelPreset.from_dict(data)
-    assert preset.segmenter_params["rho"] == 1.0 and isinstance(preset.segmenter_params["rho"], float)
+    assert preset.segmenter_params["rho"] == 0.0 and isinstance(preset.segmenter_params["rho"], float)
     assert isinstance(preset.build().changepoints.alpha, float)
 
 

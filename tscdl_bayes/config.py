@@ -1,8 +1,10 @@
 """Model presets: ``models/*.toml`` -> a configured :class:`Segmenter`.
 
 A preset is loaded by name (``tscdl-point`` -> ``models/tscdl-point.toml``) or by path. Its sections map onto the
-pipeline's stages; every key must be a parameter of that stage, with a value of the parameter's type, so a typo or
-a wrong type is an error naming the key (and the file), never a silently ignored setting::
+pipeline's stages; every key must be a parameter of that stage, and every value must pass the spec that the
+stage's class declares for it (``param_specs``, :mod:`tscdl_bayes.params`: a type and a range or a list of choices).
+All of it is checked when the preset loads, before any work starts, so a typo, a wrong type or a value out of range
+is one error line naming the file, the key, the bad value and what is allowed, never a silently ignored setting::
 
     name = "tscdl-point"            # shown in reports
     description = "..."
@@ -27,9 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tscdl_bayes.errors import InputError
+from tscdl_bayes.errors import InputError, OptionError
+from tscdl_bayes.params import Choice, check_value, specs_of
 
-__all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "CHANGEPOINT_MODELS", "CLUSTERERS"]
+__all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "spec_for", "CHANGEPOINT_MODELS", "CLUSTERERS",
+           "SECTION_SPECS"]
 
 #: [changepoints] model = ... -> class
 CHANGEPOINT_MODELS = {
@@ -52,6 +56,8 @@ SEGMENTER_SECTIONS = {
     "jackknife": {"method": "jackknife_method", "alpha4": "alpha4"},
 }
 TOP_KEYS = {"name", "description"}
+#: further sections: name -> a function returning {key: Spec}; their checked values land in ``ModelPreset.extra``
+SECTION_SPECS: dict[str, Any] = {}
 
 
 def models_dir() -> Path:
@@ -78,6 +84,14 @@ def _defaults(cls) -> dict[str, Any]:
         p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
 
 
+def _check(where: str, key: str, value: Any, spec, default: Any) -> Any:
+    """``value`` checked by its spec (an OptionError naming the key, the value and what is allowed); a key whose
+    class declares no spec is held to its default's type (tests/test_params.py fails for such keys)."""
+    if spec is not None:
+        return check_value(key, spec, value, where)
+    return _check_type(where, key, value, default)
+
+
 def _check_type(where: str, key: str, value: Any, default: Any) -> Any:
     """Accept ``value`` when it has the default's type (ints for floats too; anything when the default is None)."""
     if default is None or default is inspect.Parameter.empty:
@@ -86,14 +100,37 @@ def _check_type(where: str, key: str, value: Any, default: Any) -> Any:
     if expected is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if expected is bool and not isinstance(value, bool):
-        raise InputError(where, f"key {key!r} must be true or false, got {value!r}")
+        raise OptionError(key, value, "true or false", where)
     if expected in (int, float) and (isinstance(value, bool) or not isinstance(value, (int, float))):
-        raise InputError(where, f"key {key!r} must be a number ({expected.__name__}), got {value!r}")
+        raise OptionError(key, value, f"a number ({expected.__name__})", where)
     if expected is int and isinstance(value, float):
-        raise InputError(where, f"key {key!r} must be an integer, got {value!r}")
+        raise OptionError(key, value, "an integer", where)
     if expected is str and not isinstance(value, str):
-        raise InputError(where, f"key {key!r} must be a string, got {value!r}")
+        raise OptionError(key, value, "a string", where)
     return value
+
+
+def spec_for(section: str, key: str, raw: dict[str, Any]):
+    """The Spec that checks ``[section] key`` of the preset ``raw`` (None when its class declares none).
+
+    Sections: ``changepoints`` and ``transitions`` (the specs of the class their ``model`` / ``clusterer`` names),
+    the Segmenter's sections (``SEGMENTER_SECTIONS``), and any section registered in ``SECTION_SPECS``."""
+    from tscdl_bayes.segmenter import Segmenter
+
+    if section == "changepoints":
+        if key == "model":
+            return Choice(*CHANGEPOINT_MODELS)
+        return specs_of(_load_class(CHANGEPOINT_MODELS[raw.get("changepoints", {}).get("model", "point")])).get(key)
+    if section == "transitions":
+        if key == "clusterer":
+            return Choice(*CLUSTERERS)
+        return specs_of(_load_class(CLUSTERERS[raw.get("transitions", {}).get("clusterer", "point")])).get(key)
+    if section in SEGMENTER_SECTIONS:
+        target = SEGMENTER_SECTIONS[section].get(key)
+        return None if target is None else specs_of(Segmenter).get(target)
+    if section in SECTION_SPECS:
+        return SECTION_SPECS[section]().get(key)
+    return None
 
 
 @dataclass
@@ -108,12 +145,13 @@ class ModelPreset:
     clusterer: str
     clusterer_params: dict[str, Any]
     segmenter_params: dict[str, Any]
+    extra: dict[str, dict[str, Any]] = field(default_factory=dict)
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "preset", path: Path | None = None) -> "ModelPreset":
         data = copy.deepcopy(data)
-        known_sections = {"changepoints", "transitions", *SEGMENTER_SECTIONS}
+        known_sections = {"changepoints", "transitions", *SEGMENTER_SECTIONS, *SECTION_SPECS}
         for key in data:
             if key not in known_sections | TOP_KEYS:
                 raise InputError(where, f"unknown key {key!r}",
@@ -123,24 +161,31 @@ class ModelPreset:
         # the change-point model
         cp = dict(data.get("changepoints", {}))
         model = cp.pop("model", "point")
-        if model not in CHANGEPOINT_MODELS:
-            raise InputError(where, f"key 'changepoints.model' is {model!r}", f"use one of {', '.join(CHANGEPOINT_MODELS)}")
+        check_value("changepoints.model", Choice(*CHANGEPOINT_MODELS), model, where)
         cp_params = cls._validate_params(where, "changepoints", cp, _load_class(CHANGEPOINT_MODELS[model]))
         tr = dict(data.get("transitions", {}))
         clusterer = tr.pop("clusterer", "point")
-        if clusterer not in CLUSTERERS:
-            raise InputError(where, f"key 'transitions.clusterer' is {clusterer!r}", f"use one of {', '.join(CLUSTERERS)}")
+        check_value("transitions.clusterer", Choice(*CLUSTERERS), clusterer, where)
         tr_params = cls._validate_params(where, "transitions", tr, _load_class(CLUSTERERS[clusterer]))
         from tscdl_bayes.segmenter import Segmenter
 
         seg_defaults = _defaults(Segmenter)
+        seg_specs = specs_of(Segmenter)
         seg_params: dict[str, Any] = {}
         for section, mapping in SEGMENTER_SECTIONS.items():
             for key, value in data.get(section, {}).items():
                 if key not in mapping:
                     raise InputError(where, f"unknown key '{section}.{key}'", f"use one of {', '.join(sorted(mapping))}")
                 target = mapping[key]
-                seg_params[target] = _check_type(where, f"{section}.{key}", value, seg_defaults[target])
+                seg_params[target] = _check(where, f"{section}.{key}", value, seg_specs.get(target), seg_defaults[target])
+        extra: dict[str, dict[str, Any]] = {}
+        for section, specs in SECTION_SPECS.items():
+            table, known = data.get(section, {}), specs()
+            for key, value in table.items():
+                if key not in known:
+                    raise InputError(where, f"unknown key '{section}.{key}'", f"use one of {', '.join(sorted(known))}")
+            extra[section] = {key: check_value(f"{section}.{key}", known[key], value, where)
+                              for key, value in table.items()}
         return cls(
             name=str(data.get("name", path.stem if path else "custom")),
             description=str(data.get("description", "")),
@@ -150,18 +195,20 @@ class ModelPreset:
             clusterer=clusterer,
             clusterer_params=tr_params,
             segmenter_params=seg_params,
+            extra=extra,
             raw=data,
         )
 
     @staticmethod
     def _validate_params(where: str, section: str, params: dict[str, Any], klass) -> dict[str, Any]:
         defaults = _defaults(klass)
+        specs = specs_of(klass)
         out = {}
         for key, value in params.items():
             if key not in defaults:
                 raise InputError(where, f"unknown key '{section}.{key}' for {klass.__name__}",
                                  f"valid keys: {', '.join(sorted(defaults))}")
-            out[key] = _check_type(where, f"{section}.{key}", value, defaults[key])
+            out[key] = _check(where, f"{section}.{key}", value, specs.get(key), defaults[key])
         return out
 
     def with_overrides(self, overrides: dict[str, Any]) -> "ModelPreset":

@@ -2,13 +2,16 @@
 
 Every problem with the user's input is an :class:`InputError`: one line that names the file (or option), the
 problem, and the fix. The CLI prints it and exits with code 2; anything else is a bug and shows its traceback.
+All of the project's named errors live here (as ruptures' ``exceptions.py``): :class:`OptionError` for a setting
+outside its allowed values, :class:`OutputError` for an output folder that cannot take a run; both are
+InputErrors, so the CLI maps them to exit code 2.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["InputError", "EXIT_INPUT"]
+__all__ = ["InputError", "OptionError", "OutputError", "EXIT_INPUT"]
 
 EXIT_INPUT = 2
 
@@ -27,3 +30,16 @@ class InputError(ValueError):
         if fix:
             text = f"{text}; {fix}"
         super().__init__(" ".join(text.split()))  # always one line
+
+
+class OptionError(InputError):
+    """A setting outside what it accepts: ``OptionError(key, value, allowed, where)`` renders as
+    ``where: key 'section.key' is VALUE; use ALLOWED`` (``where``: the preset file, ``--set`` or the class)."""
+
+    def __init__(self, key: str, value, allowed: str, where: str | Path | None = None):
+        self.key, self.value, self.allowed = key, value, allowed
+        super().__init__(where, f"key {key!r} is {value!r}", f"use {allowed}")
+
+
+class OutputError(InputError):
+    """An output folder that cannot take this run (a file, the data or fit folder, another run without --force)."""

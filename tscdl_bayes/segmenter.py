@@ -22,6 +22,7 @@ import numpy as np
 from tscdl_bayes.changepoints.base import ChangepointModel
 from tscdl_bayes.data.demo import DemoSet, Demonstration
 from tscdl_bayes.errors import InputError
+from tscdl_bayes.params import Anything, Bool, Choice, Float, Int, Optional, Parameterised, Str
 from tscdl_bayes.result import SegmentationResult
 from tscdl_bayes.states import build_states
 from tscdl_bayes.transitions.candidates import collect_candidates
@@ -63,7 +64,7 @@ def _as_demoset(demos) -> DemoSet:
     return DemoSet(list(demos))
 
 
-class Segmenter:
+class Segmenter(Parameterised):
     """TSC with any change-point model and transition clusterer (explicit keywords, as scikit-learn).
 
     Parameters
@@ -92,6 +93,16 @@ class Segmenter:
     name : model name in reports (default: the change-point model's)
     progress : show progress bars (None: only on a terminal)
     """
+
+    param_specs = {
+        "changepoints": Anything(), "clusterer": Anything(), "modality": Choice("K", "Z", "K+Z"),
+        "standardize": Bool(), "rho": Float(ge=0, lt=1), "pruning_level": Choice("inner", "outer"),
+        "weights": Choice("auto", "equal", "skill", "duration"), "n_draws": Int(lo=1), "interval": Float(gt=0, lt=1),
+        "min_p": Float(ge=0, le=1), "event_method": Choice("kmeans", "dpgmm"), "min_gap": Int(lo=0),
+        "interval_pad": Int(lo=0), "fit_draws": Int(lo=0), "jackknife": Bool(),
+        "jackknife_method": Choice("dpgmm", "kmeans"), "alpha4": Float(gt=0), "random_state": Optional(Int(lo=0)),
+        "name": Optional(Str()), "progress": Optional(Bool()),
+    }
 
     def __init__(
         self,
@@ -139,11 +150,12 @@ class Segmenter:
         self.progress = progress
 
     # -- parameters -------------------------------------------------------------------------------------------------
-    def get_params(self) -> dict[str, Any]:
-        sig = inspect.signature(type(self).__init__)
+    @classmethod
+    def param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
         if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-            sig = inspect.signature(Segmenter.__init__)
-        return {p: getattr(self, p) for p in sig.parameters if p != "self"}
+            return Parameterised.param_names.__func__(Segmenter)
+        return super().param_names()
 
     def settings(self) -> dict[str, Any]:
         """Every setting, components included, as plain data (what summary.json records)."""
@@ -163,15 +175,6 @@ class Segmenter:
             event_method=self.event_method, min_gap=self.min_gap, interval_pad=self.interval_pad,
             fit_draws=self.fit_draws,
         )
-
-    def _validate(self) -> None:
-        if not 0 < self.interval < 1:
-            raise InputError("interval", f"credible mass {self.interval} must be in (0, 1)", "use e.g. 0.9")
-        if int(self.n_draws) < 1:
-            raise InputError("n_draws", f"n_draws = {self.n_draws} must be at least 1")
-        if int(self.fit_draws) < 0:
-            raise InputError("fit_draws", f"fit_draws = {self.fit_draws} must be 0 (all draws) or more",
-                             "use e.g. 25")
 
     # -- fitting ------------------------------------------------------------------------------------------------------
     def _fit_core(self, demos: DemoSet) -> tuple[SegmentationResult, dict[str, Any]]:
@@ -213,7 +216,7 @@ class Segmenter:
 
         With ``jackknife=True`` the leave-one-out runs are saved under ``checkpoint_dir`` as they finish.
         """
-        self._validate()
+        self.check_params()
         demos = _as_demoset(demos)
         start = time.perf_counter()
         result, fitted = self._fit_core(demos)
@@ -330,6 +333,13 @@ class TSCDL(Segmenter):
     ``covariance_type`` and the pruning priors ``dof_extra``, ``cov_prior_scale``). Transition states: nested DP-GMM
     (``alpha1`` outer, ``alpha2`` inner, ``order``), pruned at ``rho``. Jackknife: ``jackknife``, ``alpha4``.
     """
+
+    param_specs = {
+        "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
+        "truncation": Int(lo=1), "alpha0": Float(gt=0), "covariance_type": Choice("full", "diag", "tied", "spherical"),
+        "dof_extra": Float(gt=-1), "cov_prior_scale": Float(gt=0), "reg_covar": Float(ge=0), "alpha1": Float(gt=0),
+        "alpha2": Float(gt=0), "ts_truncation": Int(lo=2), "order": Choice("kinematic-first", "visual-first"),
+    }
 
     def __init__(
         self,

@@ -7,6 +7,7 @@ import pytest
 
 from tscdl_bayes.changepoints.base import RegimePosterior
 from tscdl_bayes.changepoints.point import PointDPGMM
+from tscdl_bayes.errors import InputError
 
 
 def _posterior(**over):
@@ -97,7 +98,7 @@ def test_get_set_params_and_clone_round_trip():
     assert PointDPGMM(**params).get_params() == params
     assert model.set_params(truncation=3, basis="raw") is model
     assert model.truncation == 3 and model.basis == "raw"
-    with pytest.raises(ValueError, match="no parameter 'bogus'"):
+    with pytest.raises(InputError, match="no parameter .bogus."):
         model.set_params(bogus=1)
     twin = model.clone()
     assert twin is not model and type(twin) is PointDPGMM and twin.get_params() == model.get_params()

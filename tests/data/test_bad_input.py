@@ -106,6 +106,11 @@ def _unknown_demo_in_csv(tmp, folder, jig):
     return folder
 
 
+def _unknown_csv_column(tmp, folder, jig):
+    _edit(folder / "demos.csv", "id,skill,weight", "id,skill,wieght")
+    return folder
+
+
 def _unknown_skill(tmp, folder, jig):
     _edit(folder / "demos.csv", "a,E,", "a,guru,")
     return folder
@@ -211,6 +216,7 @@ CASES = {
     "case duplicate across folders": (_case_duplicate_across_folders, r"video/A\.avi: duplicate demo id: 'A' differs"),
     "listed twice": (_listed_twice, r"demos\.csv: line 4: demo 'a' is listed twice \(also line 2\)"),
     "unknown demo in demos.csv": (_unknown_demo_in_csv, r"demos\.csv: line 4: unknown demo 'zz'"),
+    "unknown demos.csv column": (_unknown_csv_column, r"demos\.csv: line 1: unknown column\(s\) 'wieght'; use only id, skill, weight"),
     "unknown skill": (_unknown_skill, r"demos\.csv: line 2: unknown skill level 'guru'"),
     "bad weight": (_bad_weight, r"demos\.csv: line 3: weight '-1' is not a number >= 0"),
     "label start after end": (_label_start_after_end, r"labels/a\.txt: line 2: start 12 is after end 9"),

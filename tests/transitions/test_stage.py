@@ -44,4 +44,4 @@ def test_draws_without_candidates_still_count_in_the_weight():
 
 def test_negative_fit_draws_is_an_error():
     with pytest.raises(InputError, match="fit_draws"):
-        BayesianTSC(fit_draws=-1)._validate()
+        BayesianTSC(fit_draws=-1).check_params()

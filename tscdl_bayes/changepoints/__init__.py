@@ -5,6 +5,7 @@
 - ``slds``   an explicit switching linear dynamical system (sticky HDP-HMM prior), exact regime marginals
 """
 
+from tscdl_bayes.changepoints import slds_specs as _slds_specs  # noqa: F401 (registers SLDS's param specs)
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 
 __all__ = ["ChangepointModel", "RegimePosterior"]

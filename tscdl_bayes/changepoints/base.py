@@ -7,13 +7,12 @@ stage, pruning, intervals and reports never ask which model ran.
 
 from __future__ import annotations
 
-import copy
-import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from tscdl_bayes.params import Parameterised
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["RegimePosterior", "ChangepointModel"]
@@ -106,7 +105,7 @@ class RegimePosterior:
         )
 
 
-class ChangepointModel:
+class ChangepointModel(Parameterised):
     """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``slds.py``).
 
     Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in
@@ -134,29 +133,4 @@ class ChangepointModel:
     def fit_posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
         return self.fit(space).posterior(space, n_draws=n_draws, seed=seed)
 
-    # -- scikit-learn style parameters ----------------------------------------------------------------------------
-    @classmethod
-    def _param_names(cls) -> list[str]:
-        sig = inspect.signature(cls.__init__)
-        kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-        return [p.name for p in sig.parameters.values() if p.name != "self" and p.kind in kinds]
-
-    def get_params(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in self._param_names()}
-
-    def set_params(self, **params: Any) -> "ChangepointModel":
-        valid = set(self._param_names())
-        for key, value in params.items():
-            if key not in valid:
-                raise ValueError(f"{type(self).__name__} has no parameter {key!r}; valid: {sorted(valid)}")
-            setattr(self, key, value)
-        return self
-
-    def clone(self) -> "ChangepointModel":
-        """A new unfitted model with the same parameters."""
-        return type(self)(**copy.deepcopy(self.get_params()))
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"{type(self).__name__}({args})"
 

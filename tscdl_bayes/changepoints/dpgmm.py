@@ -67,6 +67,7 @@ from tscdl_bayes.inference.svi import (
     make_elbo,
     run_svi,
 )
+from tscdl_bayes.params import Bool, Choice, Float, Int, OneOf, Optional, Pair
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
 __all__ = [
@@ -371,6 +372,18 @@ class BayesDPGMM(ChangepointModel):
     """
 
     name = "bayes-dpgmm"
+    param_specs = {
+        "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
+        "truncation": Int(lo=1), "alpha": Float(gt=0), "alpha_prior": Optional(Pair(Float(gt=0))),
+        "covariance": Choice(*COVARIANCES), "rank": Int(lo=1), "mean_scale": Float(gt=0), "noise_scale": Float(gt=0),
+        "noise_sd": Float(gt=0), "factor_scale": Float(gt=0), "lkj": Float(gt=0),
+        "tempering": Optional(OneOf(Float(gt=0, le=1), Choice("window"))),
+        "assignment_temperature": Optional(OneOf(Float(gt=0, le=1), Choice("window"))),
+        "guide": Choice("normal", "map"), "init": Choice("kmeans", "sklearn"), "init_components": Optional(Int(lo=1)),
+        "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0), "tol": Float(ge=0), "min_steps": Int(lo=0),
+        "restarts": Int(lo=1), "subsample_size": Optional(Int(lo=0)), "init_scale": Float(gt=0), "jitter": Float(ge=0),
+        "jit": Bool(), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
+    }
 
     def __init__(
         self,

@@ -14,6 +14,7 @@ import numpy as np
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+from tscdl_bayes.params import Choice, Float, Int, Optional
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
 __all__ = ["PointDPGMM"]
@@ -39,6 +40,12 @@ class PointDPGMM(ChangepointModel):
     """
 
     name = "tscdl-point"
+    param_specs = {
+        "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
+        "truncation": Int(lo=1), "alpha": Float(gt=0), "covariance_type": Choice("full", "diag", "tied", "spherical"),
+        "dof_extra": Float(gt=-1), "cov_prior_scale": Float(gt=0), "mean_precision_prior": Float(gt=0),
+        "reg_covar": Float(ge=0), "max_iter": Int(lo=1), "n_init": Int(lo=1), "random_state": Optional(Int(lo=0)),
+    }
 
     def __init__(
         self,

@@ -14,7 +14,8 @@ one of the three. Kinematics, features and labels are at the recording rate and 
 every n-th frame; a video is already at the resampled rate, so its frame count must equal the resampled length.
 Frames no label line covers are unlabelled. For a video-only demo the labels' frame numbers are still at the
 recording rate, taken as ``n`` times the video's frame count. Demos are ordered as listed in ``demos.csv``, then by
-name (natural order: ``d2`` before ``d10``). ``demos.csv`` may have other columns (scores, notes); they are ignored.
+name (natural order: ``d2`` before ``d10``). Any other ``demos.csv`` column is an error (a misspelt ``weight``
+would otherwise be silently dropped).
 
 The paper's inputs (Section III-A: kinematics k(t), visual features z(t), skill weights of Section IV-D) map one to
 one onto these files. Helpers for numeric tables and segment lines live here too; the JIGSAWS reader shares them.
@@ -345,6 +346,10 @@ def _scan(root: Path) -> dict[str, _DemoFiles]:
     return demos
 
 
+#: the columns demos.csv may have
+DEMOS_CSV_COLUMNS = ("id", "skill", "weight")
+
+
 def _read_demos_csv(path: Path, known: Iterable[str]) -> tuple[list[str], dict[str, _DemoMeta]]:
     """The ids listed in ``demos.csv`` (in order) and their skill and weight."""
     known = set(known)
@@ -355,7 +360,11 @@ def _read_demos_csv(path: Path, known: Iterable[str]) -> tuple[list[str], dict[s
     if "id" not in header:
         raise InputError(path, f"line 1: no 'id' column (found {', '.join(header) or 'nothing'})",
                          "name the demo-id column 'id'")
-    col = {name: header.index(name) for name in ("id", "skill", "weight") if name in header}
+    unknown = [c for c in header if c not in DEMOS_CSV_COLUMNS]
+    if unknown:
+        raise InputError(path, f"line 1: unknown column(s) {', '.join(repr(c) for c in unknown)}",
+                         f"use only {', '.join(DEMOS_CSV_COLUMNS)} (rename a misspelt column, move notes elsewhere)")
+    col = {name: header.index(name) for name in DEMOS_CSV_COLUMNS if name in header}
     order: list[str] = []
     meta: dict[str, _DemoMeta] = {}
     lines: dict[str, int] = {}

@@ -43,6 +43,7 @@ from pyro.infer.autoguide import init_to_median, init_to_value
 from pyro.ops.indexing import Vindex
 
 from tscdl_bayes.changepoints.dpgmm import (
+    COVARIANCES,
     DTYPE,
     ComponentPrior,
     _fast_float,
@@ -53,6 +54,7 @@ from tscdl_bayes.changepoints.dpgmm import (
     sample_components,
 )
 from tscdl_bayes.errors import InputError
+from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.inference.stickbreaking import dp_expected_clusters, stick_breaking_log_weights
 from tscdl_bayes.inference.svi import (
     GuidePosterior,
@@ -63,7 +65,7 @@ from tscdl_bayes.inference.svi import (
     make_elbo,
     run_svi,
 )
-from tscdl_bayes.transitions.clustering import TransitionClusterer, cluster_name, principal_projection, split_levels
+from tscdl_bayes.transitions.clustering import ORDERS, TransitionClusterer, cluster_name, principal_projection, split_levels
 
 __all__ = ["BayesNestedClusterer"]
 
@@ -159,6 +161,16 @@ class BayesNestedClusterer(TransitionClusterer):
     random_state : seed of the fit
     """
 
+    param_specs = {
+        "order": Choice(*ORDERS), "alpha1": Float(gt=0), "alpha2": Float(gt=0), "truncation1": Int(lo=1),
+        "truncation2": Int(lo=1), "covariance": Choice(*COVARIANCES), "rank": Int(lo=1), "mean_scale": Float(gt=0),
+        "noise_scale": Float(gt=0), "noise_sd": Float(gt=0), "factor_scale": Float(gt=0),
+        "guide": Choice("normal", "map"), "init": Choice("auto", "point", "kmeans"), "points_per_dim": Float(ge=0),
+        "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0), "tol": Float(ge=0), "min_steps": Int(lo=0),
+        "restarts": Int(lo=1), "init_scale": Float(gt=0), "jit": Bool(), "progress": Optional(Bool()),
+        "random_state": Optional(Int(lo=0)),
+    }
+
     def __init__(
         self,
         *,
@@ -211,16 +223,6 @@ class BayesNestedClusterer(TransitionClusterer):
         self.jit = jit
         self.progress = progress
         self.random_state = random_state
-
-    def get_params(self) -> dict:
-        import inspect
-
-        return {p: getattr(self, p) for p in inspect.signature(type(self).__init__).parameters if p != "self"}
-
-    def clone(self) -> "BayesNestedClusterer":
-        import copy
-
-        return type(self)(**copy.deepcopy(self.get_params()))
 
     # -- data ----------------------------------------------------------------------------------------------------------
     def _levels(self, kin, vis):

@@ -26,6 +26,7 @@ import numpy as np
 
 from tscdl_bayes.errors import InputError
 from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm, relabel_by_order
+from tscdl_bayes.params import Choice, Float, Int, Optional, Parameterised
 
 __all__ = ["ORDERS", "TransitionClusterer", "PointNestedClusterer", "split_levels", "cluster_name"]
 
@@ -54,7 +55,7 @@ def cluster_name(outer_letter: str, outer: int, inner_letter: str | None = None,
     return name
 
 
-class TransitionClusterer:
+class TransitionClusterer(Parameterised):
     """Interface of a transition-state clusterer (see the module docstring)."""
 
     def fit(self, kin, vis, sample_weight=None, order_key=None, draw=None) -> "TransitionClusterer":  # pragma: no cover
@@ -132,6 +133,13 @@ class PointNestedClusterer(TransitionClusterer):
     component at each level. The priors are those of :mod:`tscdl_bayes.mixture` (shared by both levels); each level
     is fitted on at most n / ``points_per_dim`` principal axes of its data (``principal_projection``; 0 = all)."""
 
+    param_specs = {
+        "order": Choice(*ORDERS), "alpha1": Float(gt=0), "alpha2": Float(gt=0), "truncation1": Int(lo=1),
+        "truncation2": Int(lo=1), "covariance_type": Choice("auto", "full", "diag", "tied", "spherical"),
+        "dof_extra": Float(gt=-1), "cov_prior_scale": Float(gt=0), "reg_covar": Float(ge=0),
+        "points_per_dim": Float(ge=0), "random_state": Optional(Int(lo=0)),
+    }
+
     def __init__(
         self,
         *,
@@ -158,11 +166,6 @@ class PointNestedClusterer(TransitionClusterer):
         self.reg_covar = reg_covar
         self.points_per_dim = points_per_dim
         self.random_state = random_state
-
-    def get_params(self) -> dict:
-        import inspect
-
-        return {p: getattr(self, p) for p in inspect.signature(type(self).__init__).parameters if p != "self"}
 
     def _settings(self, level: int) -> DPGMMSettings:
         return DPGMMSettings(

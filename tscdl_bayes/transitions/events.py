@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tscdl_bayes.errors import OptionError
 from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
 
 __all__ = ["Event", "group_events", "credible_interval"]
@@ -92,7 +93,7 @@ def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, se
                                  cov_prior_scale=scale)
         lab, _, _ = fit_dpgmm(times[:, None].astype(float), settings, seed)
         return np.unique([times[lab == k].mean() for k in np.unique(lab)])
-    raise ValueError(f"unknown event grouping method {method!r}; use kmeans or dpgmm")
+    raise OptionError("event_method", method, "one of kmeans, dpgmm")
 
 
 def group_events(
