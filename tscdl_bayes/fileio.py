@@ -1,51 +1,60 @@
-"""Writing outputs so that a failed or interrupted command leaves no partial file behind.
+"""Writing outputs all-or-nothing: a failed, interrupted or killed command leaves the old output or the new one.
 
-Files are written to a temporary sibling and moved into place with ``os.replace`` (atomic on one filesystem);
-a whole folder is built under a temporary name and renamed when complete.
+- :func:`atomic_file` / :func:`atomic_path`: one file, written under a temporary name beside it and moved into place
+  with ``os.replace`` (atomic on one filesystem).
+- :class:`OutputFolder`: a whole output folder. Its checks run when it is created, before any work (OUT must be a
+  folder or nothing; not the data or fit folder, nor hold them; empty unless ``force``). The run is written into a
+  temporary folder beside OUT (``.OUT.tmp-<pid>-*``) and swapped in at the end: with Linux's
+  ``renameat2(RENAME_EXCHANGE)`` in one atomic step, elsewhere by renaming the old folder away, the new one in, and
+  deleting the old. Jackknife checkpoints live beside OUT (``.OUT.checkpoints``) while the run is under way, so an
+  interrupted run resumes them, and move into ``OUT/checkpoints`` with the finished run.
+- Every file and folder gets the user's umask (``tempfile`` would create them ``0600``/``0700``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from tscdl_bayes.errors import InputError
+from tscdl_bayes.errors import OutputError
 
-__all__ = ["atomic_file", "atomic_path", "atomic_dir", "ensure_writable_dir"]
+__all__ = ["atomic_file", "atomic_path", "atomic_dir", "OutputFolder"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _default_mode(path: str | Path, directory: bool = False) -> None:
+    """Give ``path`` the mode a plain ``open``/``mkdir`` would have (0666 / 0777 less the umask)."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | Path, mode: str = "w") -> Iterator:
     """Open a temporary file beside ``path``; on success move it over ``path``, on error delete it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         with open(tmp, mode) as fh:
             yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_path(path: str | Path) -> contextlib.AbstractContextManager[Path]:
-    """Yield a temporary path beside ``path`` for libraries that write by file name (savefig, to_netcdf)."""
-    return _atomic_path(Path(path))
 
 
 @contextlib.contextmanager
-def _atomic_path(path: Path) -> Iterator[Path]:
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` for libraries that write by file name (savefig, to_netcdf)."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
+        _default_mode(tmp)
         yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -54,31 +63,131 @@ def _atomic_path(path: Path) -> Iterator[Path]:
         raise
 
 
-def ensure_writable_dir(path: str | Path, *, allow_existing: bool = True) -> Path:
-    """Check that ``path`` can be an output folder (a folder or nothing), without creating it."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(path, "exists and is not a folder", "choose another --out")
-    if path.exists() and not allow_existing and any(path.iterdir()):
-        raise InputError(path, "exists and is not empty", "choose a new folder or remove this one")
-    return path
+# -- folders ------------------------------------------------------------------------------------------------------------
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2); False where the system or filesystem cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    return fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0
+
+
+def _swap_in(new: Path, path: Path) -> None:
+    """Put the folder ``new`` at ``path``, replacing what is there whole."""
+    if not path.exists():
+        os.rename(new, path)
+        return
+    if _exchange(new, path):
+        shutil.rmtree(new)  # ``new`` now holds the old contents
+        return
+    old = path.parent / f".{path.name}.old-{os.getpid()}-{os.urandom(4).hex()}"
+    os.rename(path, old)
+    os.rename(new, path)
+    shutil.rmtree(old)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _recover(path: Path) -> None:
+    """Tidy what a killed run left beside ``path``: restore an old folder renamed away (when ``path`` is missing),
+    delete temporary folders of processes that no longer run."""
+    if not path.parent.is_dir():
+        return
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.(tmp|old)-(\d+)-")
+    for entry in sorted(path.parent.iterdir()):
+        m = pattern.match(entry.name)
+        if not m or int(m.group(2)) == os.getpid() or _alive(int(m.group(2))):
+            continue
+        if m.group(1) == "old" and not path.exists():
+            os.rename(entry, path)
+        else:
+            shutil.rmtree(entry, ignore_errors=True)
+
+
+def _within(inner: Path, outer: Path) -> bool:
+    try:
+        inner.resolve().relative_to(outer.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+class OutputFolder:
+    """An output folder written all-or-nothing (see the module docstring); the checks run here, before any work.
+
+    ``protect`` maps a role to a path that OUT must neither be nor hold (``{"the data folder": DATA, "the --fit
+    folder": FIT}``), since replacing OUT would delete it. An existing non-empty OUT is refused unless ``force``.
+    """
+
+    def __init__(self, path: str | Path, *, force: bool = False, protect: dict[str, str | Path | None] | None = None,
+                 option: str = "--out"):
+        self.path = Path(path)
+        self.force = force
+        if self.path.exists() and not self.path.is_dir():
+            raise OutputError(self.path, "exists and is not a folder", f"choose another {option}")
+        for role, other in (protect or {}).items():
+            if other is None:
+                continue
+            if _within(Path(other), self.path):
+                what = "is" if self.path.resolve() == Path(other).resolve() else "holds"
+                raise OutputError(self.path, f"{what} {role} ({other}), which replacing {option} would delete",
+                                  "write the outputs to a new folder")
+        _recover(self.path)
+        if self.path.is_dir() and any(self.path.iterdir()) and not force:
+            what = "holds another run" if (self.path / "summary.json").exists() else "is not empty"
+            raise OutputError(self.path, what, "choose a new folder, or pass --force to replace it whole")
+
+    @property
+    def checkpoints(self) -> Path:
+        """Where finished jackknife runs are saved while this run is under way (beside OUT, so they survive an
+        interrupted run; a finished OUT's own ``checkpoints/`` is copied in, so ``--force`` resumes them too)."""
+        ckpt = self.path.parent / f".{self.path.name}.checkpoints"
+        done = self.path / "checkpoints"
+        if done.is_dir():
+            ckpt.mkdir(parents=True, exist_ok=True)
+            for f in done.glob("*.json"):
+                if not (ckpt / f.name).exists():
+                    shutil.copy2(f, ckpt / f.name)
+        return ckpt
+
+    @contextlib.contextmanager
+    def staging(self) -> Iterator[Path]:
+        """A temporary folder beside OUT to write the run into; swapped in for OUT when the block succeeds,
+        deleted when it fails."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp-{os.getpid()}-", dir=self.path.parent))
+        try:
+            _default_mode(tmp, directory=True)
+            yield tmp
+            ckpt = self.path.parent / f".{self.path.name}.checkpoints"
+            if ckpt.is_dir() and not (tmp / "checkpoints").exists():
+                os.rename(ckpt, tmp / "checkpoints")
+            _swap_in(tmp, self.path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
-    """Build a folder under a temporary name and rename it to ``path`` when the block succeeds.
+def atomic_dir(path: str | Path, *, overwrite: bool = False, protect: dict | None = None) -> Iterator[Path]:
+    """Build a folder under a temporary name and swap it in for ``path`` when the block succeeds.
 
-    An existing non-empty ``path`` is an InputError unless ``overwrite``, in which case it is replaced at the end.
+    An existing non-empty ``path`` is an OutputError unless ``overwrite``; then it is replaced whole at the end.
     """
-    path = Path(path)
-    ensure_writable_dir(path, allow_existing=overwrite)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
+    with OutputFolder(path, force=overwrite, protect=protect).staging() as tmp:
         yield tmp
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

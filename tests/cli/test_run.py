@@ -135,13 +135,62 @@ def test_run_is_reproducible(run_out, tmp_path):
         assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
 
 
-def test_run_into_an_existing_folder(run_out, tmp_path):
+def test_run_into_an_existing_folder(run_out, tmp_path, capsys):
     out = tmp_path / "existing"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6"]) == 0
-    assert (out / "keep.txt").read_text() == "mine"
+    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6"]) == 2
+    line = _one_error_line(capsys, "run")
+    assert "is not empty" in line and "--force" in line
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6", "--force"]) == 0
+    assert not (out / "keep.txt").exists()  # replaced whole, never mixed
     assert json.loads((out / "summary.json").read_text())["settings"]["rho"] == 0.6
+
+
+def test_another_run_is_refused_and_replaced_whole_with_force(run_out, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "bayes"
+    shutil.copytree(run_out, out)
+    (out / "posterior.nc").write_bytes(b"from a Bayesian run")  # what a bayes-dpgmm run leaves
+    assert main(["run", "--out", str(out)]) == 2
+    assert "holds another run" in _one_error_line(capsys, "run")
+    assert (out / "posterior.nc").exists()
+    assert main(["run", "--out", str(out), "--force"]) == 0
+    assert not (out / "posterior.nc").exists()
+    listed = set(json.loads((out / "summary.json").read_text())["files"])
+    assert {p.name for p in out.iterdir()} == listed | {"synthetic"}
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".bayes.")]  # no temporary folder left
+
+
+def test_outputs_have_the_users_umask(run_out):
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    for p in [run_out, *run_out.rglob("*")]:
+        expected = (0o777 if p.is_dir() else 0o666) & ~mask
+        assert stat.S_IMODE(p.stat().st_mode) == expected, p
+
+
+def test_a_failure_while_writing_leaves_the_old_folder(run_out, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    import tscdl_bayes.report.outputs as outputs
+
+    out = tmp_path / "old"
+    shutil.copytree(run_out, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs, "plot_segmentation", broken)  # after the tables, before summary.json
+    assert main(["run", "--out", str(out), "--force", "--set", "pruning.rho=0.6"]) == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["old"]
 
 
 def test_run_prints_a_report(tmp_path, capsys):
@@ -181,7 +230,7 @@ def test_run_jackknife_again_reuses_the_checkpoints(jk_out, monkeypatch):
 
     before = (jk_out / "jackknife.csv").read_bytes()
     monkeypatch.setattr(segmenter.Segmenter, "_fit_core", counting)
-    assert main(["run", "--out", str(jk_out), "--jackknife", "--no-progress"]) == 0
+    assert main(["run", "--out", str(jk_out), "--jackknife", "--no-progress", "--force"]) == 0
     assert calls == [6]  # the main fit; every leave-one-out run came from OUT/checkpoints
     assert (jk_out / "jackknife.csv").read_bytes() == before
 
@@ -224,6 +273,20 @@ def test_segment_refuses_other_columns(data_run, synth_data, tmp_path, capsys):
     line = _one_error_line(capsys, "segment")
     assert "kinematic columns" in line and "'y'" in line
     assert not out.exists()
+
+
+def test_segment_refuses_to_write_into_the_fit(data_run, synth_data, capsys):
+    before = {p.name: p.read_bytes() for p in data_run.iterdir() if p.is_file()}
+    for flag in ([], ["--force"]):
+        assert main(["segment", str(synth_data / "new"), "--fit", str(data_run), "--out", str(data_run), *flag]) == 2
+        assert "is the --fit folder" in _one_error_line(capsys, "segment")
+    assert {p.name: p.read_bytes() for p in data_run.iterdir() if p.is_file()} == before
+
+
+def test_run_refuses_an_out_holding_the_data(synth_data, capsys):
+    assert main(["run", str(synth_data / "new"), "--out", str(synth_data), "--force"]) == 2
+    assert "holds the data folder" in _one_error_line(capsys, "run")
+    assert (synth_data / "new" / "kinematics").is_dir()
 
 
 def test_segment_without_a_fit(synth_data, tmp_path, capsys):

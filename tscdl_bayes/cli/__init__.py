@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tscdl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
-        print(f"tscdl {args.command}: interrupted; finished work is kept (see the output folder)", file=sys.stderr)
+        print(f"tscdl {args.command}: interrupted; the output folder is left as it was, and finished jackknife runs resume on the next run", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader went away (``tscdl describe DATA | head``): not an error of ours
         import os

@@ -10,7 +10,7 @@ from typing import Any
 from tscdl_bayes.errors import InputError
 
 __all__ = [
-    "add_data_options", "add_thread_option", "set_threads", "load_data", "parse_overrides", "check_out",
+    "add_data_options", "add_thread_option", "set_threads", "load_data", "parse_overrides", "add_force_option",
     "SYNTHETIC_CONDITIONS",
 ]
 
@@ -76,10 +76,6 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def check_out(path: Path, *, data: Path | None = None) -> Path:
-    """OUT must be a folder or not exist, and must not be the data folder itself."""
-    if path.exists() and not path.is_dir():
-        raise InputError(path, "exists and is not a folder", "choose another --out")
-    if data is not None and path.resolve() == Path(data).resolve():
-        raise InputError(path, "is the data folder", "write the outputs somewhere else")
-    return path
+def add_force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="replace OUT when it holds another run (it is replaced whole, at the end, never mixed)")

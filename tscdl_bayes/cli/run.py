@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_thread_option, load_data, parse_overrides,
+    set_threads,
 )
 
 __all__ = ["add_parser", "main"]
@@ -25,7 +26,9 @@ Models (presets in models/, or a path to your own .toml):
 Outputs: transitions.csv (one row per transition; 1-based frames, a transition at f is the last frame before the
 regime changes), clusters.csv, frames.csv, summary.json (settings, metrics when labels exist, run time),
 segmentation.png, result.json, fit.pkl (for 'tscdl segment'), posterior.nc (Bayesian models), jackknife.csv
-(--jackknife). Interrupt with Ctrl-C at any time: finished jackknife runs are kept in OUT/checkpoints and reused."""
+(--jackknife). OUT is written all-or-nothing: the run goes into a temporary folder beside OUT and replaces OUT
+whole when it is complete; an OUT that holds another run is refused unless --force. Interrupt with Ctrl-C at any
+time: OUT is left as it was, and finished jackknife runs are kept beside it (.OUT.checkpoints) and reused."""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -49,6 +52,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
                    help="the paper's condition to generate (default noise-free)")
     g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
+    add_force_option(p)
     add_data_options(p)
     add_thread_option(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -59,11 +63,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.config import load_model
     from tscdl_bayes.errors import InputError
+    from tscdl_bayes.fileio import OutputFolder
     from tscdl_bayes.report.outputs import describe_run, write_outputs
 
     started = time.perf_counter()
     _limits = set_threads(args.threads)  # noqa: F841 (kept alive for the run)
-    check_out(args.out, data=args.data)
+    out = OutputFolder(args.out, force=args.force, protect={"the data folder": args.data})
     preset = load_model(args.model)
     overrides = parse_overrides(args.overrides)
     if args.modality:
@@ -90,10 +95,10 @@ def main(args: argparse.Namespace) -> int:
                      "standardize_demos": args.standardize_demos}
     segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
     demos.require(segmenter.modality)
-    result = segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
-    summary = write_outputs(result, demos, args.out, segmenter=segmenter, truth=truth, data_info=data_info,
-                            description=preset.description, started=started)
-    if args.data is None:
-        task.write(args.out / "synthetic", overwrite=True)
+    segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
+    result = segmenter.result_
+    extra = (lambda folder: task.write(folder / "synthetic")) if args.data is None else None
+    summary = write_outputs(result, demos, out, segmenter=segmenter, truth=truth, data_info=data_info,
+                            description=preset.description, started=started, extra=extra)
     print(describe_run(summary, args.out))
     return 0

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from tscdl_bayes.errors import InputError
-from tscdl_bayes.fileio import ensure_writable_dir
+from tscdl_bayes.fileio import OutputFolder
 
 __all__ = ["add_parser", "main"]
 
@@ -82,9 +82,7 @@ def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.data.synthetic import synthesize
 
     # Check the output folder before doing any work, so a bad call writes nothing.
-    ensure_writable_dir(args.out, allow_existing=True)
-    if not args.force and args.out.is_dir() and any(args.out.iterdir()):
-        raise InputError(args.out, "exists and is not empty", "choose a new folder, or pass --force to replace it")
+    OutputFolder(args.out, force=args.force)
     if args.demos < 1:
         raise InputError("--demos", f"must be at least 1, got {args.demos}")
     for flag, value in (("--control-noise", args.control_noise), ("--sensor-noise", args.sensor_noise)):

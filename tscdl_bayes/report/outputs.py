@@ -12,7 +12,8 @@
 - ``fit.pkl``          the fitted model, for ``tscdl segment`` (run only)
 - ``posterior.nc``     ArviZ InferenceData of a Bayesian fit (run only)
 
-Each file is written atomically (temporary name, then rename).
+The folder is written all-or-nothing (:class:`tscdl_bayes.fileio.OutputFolder`): into a temporary folder beside
+OUT, swapped in for OUT when every file is written, so a failure or an interrupt leaves the old OUT as it was.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 
 from tscdl_bayes import __version__
 from tscdl_bayes.data.demo import DemoSet
-from tscdl_bayes.fileio import atomic_file
+from tscdl_bayes.fileio import OutputFolder, atomic_file
 from tscdl_bayes.report.evaluate import evaluate
 from tscdl_bayes.report.plots import plot_segmentation
 from tscdl_bayes.result import SegmentationResult, _clean
@@ -71,17 +72,32 @@ def _write_csv(frame, path: Path) -> None:
 def write_outputs(
     result: SegmentationResult,
     demos: DemoSet,
-    out: str | Path,
+    out: str | Path | OutputFolder,
     *,
     segmenter=None,
     truth: dict[str, np.ndarray] | None = None,
     data_info: dict[str, Any] | None = None,
     description: str = "",
     started: float | None = None,
+    force: bool = False,
+    extra=None,
 ) -> dict[str, Any]:
-    """Write the output folder; returns the summary dict (also in ``summary.json``)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write the output folder all-or-nothing; returns the summary dict (also in ``summary.json``).
+
+    ``out`` is a path (an existing non-empty folder is refused unless ``force``) or an :class:`OutputFolder`
+    checked earlier. ``extra(folder)`` may write more files into the new folder before it is swapped in.
+    """
+    folder = out if isinstance(out, OutputFolder) else OutputFolder(out, force=force)
+    with folder.staging() as tmp:
+        summary = _write_files(result, demos, tmp, folder.path, segmenter=segmenter, truth=truth,
+                               data_info=data_info, description=description, started=started)
+        if extra is not None:
+            extra(tmp)
+    return summary
+
+
+def _write_files(result, demos, out: Path, final: Path, *, segmenter, truth, data_info, description, started):
+    """Every file into ``out`` (the staging folder); recorded paths name ``final``, where the folder will live."""
     files = ["transitions.csv", "clusters.csv", "frames.csv"]
     _write_csv(transitions_table(result), out / "transitions.csv")
     _write_csv(result.clusters_frame(), out / "clusters.csv")
@@ -96,7 +112,7 @@ def write_outputs(
             write_posterior = None
         if write_posterior is not None:
             write_posterior(segmenter, result, demos, out / "posterior.nc")
-            result.posterior_path = str(out / "posterior.nc")
+            result.posterior_path = str(final / "posterior.nc")
             files.append("posterior.nc")
     if segmenter is not None and hasattr(segmenter, "changepoints_"):
         segmenter.save(out / "fit.pkl")
