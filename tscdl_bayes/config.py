@@ -61,10 +61,14 @@ SECTION_SPECS: dict[str, Any] = {}
 
 
 def models_dir() -> Path:
-    """Where presets live: $TSCDL_MODELS, else the repository's ``models/`` folder."""
+    """Where presets live: $TSCDL_MODELS; else ``tscdl_bayes/models/`` in an installed wheel (setup.py copies the
+    repository's ``models/*.toml`` there at build time); else the repository's ``models/`` folder (a checkout)."""
     env = os.environ.get("TSCDL_MODELS")
     if env:
         return Path(env)
+    shipped = Path(__file__).resolve().parent / "models"
+    if shipped.is_dir():
+        return shipped
     return Path(__file__).resolve().parent.parent / "models"
 
 
