@@ -35,7 +35,7 @@ def fit_and_score(model: str, overrides: dict, n: int, frames: int):
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = seg.fit(demos)
+        result = seg.fit_predict(demos)
     seconds = time.perf_counter() - start
     pf = result.predicted_frames(min_p=0.5)
     return boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1, seconds

@@ -35,7 +35,7 @@ def fit(n: int, frames: int, modality: str, leave_out: int | None = None):
     if leave_out is not None:
         demos = demos.without(leave_out)
     start = time.perf_counter()
-    result = TSCDL(modality=modality, random_state=0).fit(demos)
+    result = TSCDL(modality=modality, random_state=0).fit_predict(demos)
     seconds = time.perf_counter() - start
     pf = result.predicted_frames()
     return boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1, seconds

@@ -46,7 +46,7 @@ def main(argv=None) -> int:
                 task = synthesize(args.demos, seed=seed, target_noise=args.target_noise, **kw)
                 seg = preset.build(random_state=seed)
                 t = time.perf_counter()
-                result = seg.fit(task.demos)
+                result = seg.fit_predict(task.demos)
                 secs = time.perf_counter() - t
                 o = evaluate(result, task.demos, truth=task.truth)["overall"]
                 rows.append([o["boundary_f1"], o.get("frame_nmi", np.nan), o.get("transition_state_nmi", np.nan),

@@ -19,7 +19,7 @@ def _fit(seed=0, **condition):
     seg = load_model("bayes-dpgmm").build(random_state=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = seg.fit(task.demos)
+        result = seg.fit(task.demos).result_
     return task, seg, result
 
 

@@ -213,20 +213,30 @@ def test_tscdl_class_defaults_match_the_preset():
     from tscdl_bayes.segmenter import TSCDL
 
     demos = synthesize(4, control_noise=0.05, seed=3).demos
-    a = TSCDL(random_state=0).fit(demos).to_frame()
-    b = load_model("tscdl-point").build(random_state=0).fit(demos).to_frame()
+    a = TSCDL(random_state=0).fit_predict(demos).to_frame()
+    b = load_model("tscdl-point").build(random_state=0).fit_predict(demos).to_frame()
     assert a.equals(b)
 
 
 def test_bayesian_classes_take_their_presets_defaults():
+    """BayesianTSC() / SLDSTSC() and --model bayes-dpgmm / slds are the same model, every component keyword included."""
     from tscdl_bayes.segmenter import SLDSTSC, BayesianTSC
 
     for cls, name in ((BayesianTSC, "bayes-dpgmm"), (SLDSTSC, "slds")):
-        preset = load_model(name).build().get_params()
+        assert cls().get_params(deep=True) == load_model(name).build().get_params(deep=True), name
         seg = cls(rho=0.7)
-        params = seg.get_params()
-        assert params["rho"] == 0.7
-        assert params["n_draws"] == preset["n_draws"] and params["min_gap"] == preset["min_gap"]
-        assert type(params["changepoints"]) is type(preset["changepoints"])
+        assert seg.get_params()["rho"] == 0.7 and seg.clone().get_params(deep=True) == seg.get_params(deep=True)
     with pytest.raises(TypeError):
         BayesianTSC(not_a_parameter=1)
+
+
+def test_segmenters_never_read_presets():
+    """Imports run one way: config -> segmenter."""
+    import ast
+
+    import tscdl_bayes.segmenter as segmenter
+
+    tree = ast.parse(Path(segmenter.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert "tscdl_bayes.config" not in imported

@@ -29,7 +29,7 @@ def task():
 @pytest.fixture(scope="module")
 def fitted(task):
     seg = TSCDL()
-    return seg, seg.fit(task.demos)
+    return seg, seg.fit_predict(task.demos)
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +40,14 @@ def task_hide_y():
 @pytest.fixture(scope="module")
 def fitted_hide_y(task_hide_y):
     seg = TSCDL()
-    return seg, seg.fit(task_hide_y.demos)
+    return seg, seg.fit_predict(task_hide_y.demos)
 
 
 @pytest.fixture(scope="module")
 def fitted_jackknife(task, tmp_path_factory):
     ckpt = tmp_path_factory.mktemp("jk") / "checkpoints"
     seg = TSCDL(jackknife=True, progress=False)
-    return seg, seg.fit(task.demos, checkpoint_dir=ckpt), ckpt
+    return seg, seg.fit_predict(task.demos, checkpoint_dir=ckpt), ckpt
 
 
 def _assert_finds_every_transition(result, truth):
@@ -108,7 +108,7 @@ def test_result_fields(fitted, task):
 
 def test_deterministic(fitted, task):
     _, result = fitted
-    again = TSCDL().fit(task.demos)
+    again = TSCDL().fit_predict(task.demos)
     assert again.to_frame().equals(result.to_frame())
     a, b = again.to_dict(), result.to_dict()
     a.pop("timings"), b.pop("timings")
@@ -118,7 +118,7 @@ def test_deterministic(fitted, task):
 
 def test_fit_accepts_a_list_of_demos(task, fitted):
     _, result = fitted
-    assert TSCDL().fit(list(task.demos)).to_frame().equals(result.to_frame())
+    assert TSCDL().fit(list(task.demos)).result_.to_frame().equals(result.to_frame())
 
 
 # -- new demonstrations ------------------------------------------------------------------------------------------------
@@ -135,7 +135,7 @@ def test_segment_new_demos(fitted, task, kw):
     new = synthesize(3, seed=1, **kw)
     if kw:
         assert not np.array_equal(new.demos[0].kinematics, task.demos[0].kinematics)
-    result = seg.segment(new.demos)
+    result = seg.predict(new.demos)
     assert result.demo_ids == list(new.demos.ids) and result.settings["segmented_with_fit"] is True
     _assert_finds_every_transition(result, new.truth)
     assert {t.cluster for t in result.transitions} <= {c.id for c in fit_result.surviving_clusters()}
@@ -145,7 +145,7 @@ def test_segment_new_demos(fitted, task, kw):
 
 def test_segment_the_fitted_demos_reproduces_the_fit(fitted, task):
     seg, fit_result = fitted
-    assert seg.segment(task.demos).to_frame().equals(fit_result.to_frame())
+    assert seg.predict(task.demos).to_frame().equals(fit_result.to_frame())
 
 
 @pytest.mark.parametrize(
@@ -161,7 +161,7 @@ def test_segment_refuses_other_kinematic_columns(fitted, columns, needles):
     T = 20
     demos = DemoSet([Demonstration(id="odd", kinematics=np.zeros((T, len(columns))), columns=columns)])
     with pytest.raises(InputError) as exc:
-        seg.segment(demos)
+        seg.predict(demos)
     msg = str(exc.value)
     assert "kinematic columns differ" in msg
     for needle in needles:
@@ -171,12 +171,12 @@ def test_segment_refuses_other_kinematic_columns(fitted, columns, needles):
 def test_segment_refuses_hidden_y_demos(fitted, task_hide_y):
     seg, _ = fitted
     with pytest.raises(InputError, match=r"missing \['y'\]"):
-        seg.segment(task_hide_y.demos)
+        seg.predict(task_hide_y.demos)
 
 
 def test_segment_needs_a_fit():
     with pytest.raises(RuntimeError, match="fit"):
-        TSCDL().segment(synthesize(1).demos)
+        TSCDL().predict(synthesize(1).demos)
 
 
 # -- persistence -------------------------------------------------------------------------------------------------------
@@ -189,7 +189,7 @@ def test_save_and_load_fitted(fitted, tmp_path):
         assert type(loaded) is TSCDL
         assert not hasattr(loaded, "posterior_") and not hasattr(loaded, "result_")
         new = synthesize(2, seed=4)
-        assert loaded.segment(new.demos).to_frame().equals(seg.segment(new.demos).to_frame())
+        assert loaded.predict(new.demos).to_frame().equals(seg.predict(new.demos).to_frame())
     # the fitted segmenter is unchanged by saving
     assert hasattr(seg, "posterior_") and seg.changepoints_._fit_windows is not None
 
@@ -242,7 +242,7 @@ def test_jackknife_resumes_from_its_checkpoints(fitted_jackknife, task, monkeypa
         return original(self, demos)
 
     monkeypatch.setattr(TSCDL, "_fit_core", counting)
-    again = TSCDL(jackknife=True, progress=False).fit(task.demos, checkpoint_dir=ckpt)
+    again = TSCDL(jackknife=True, progress=False).fit_predict(task.demos, checkpoint_dir=ckpt)
     assert calls == [N_DEMOS]  # the main fit only: every leave-one-out run came from its checkpoint
     assert again.jackknife == result.jackknife
     # progress bars are not part of the key (an interrupted run resumed with --progress reuses its runs)
@@ -266,7 +266,7 @@ def test_skill_weights_change_pruning_end_to_end():
     both are pruned); making the demos of one of them experts (5 vs novice 1) lets that cluster survive."""
     task = synthesize(N_DEMOS, seed=0, target_noise=True)
     seg = TSCDL()
-    equal = seg.fit(task.demos)
+    equal = seg.fit_predict(task.demos)
     pruned = [c for c in equal.clusters if not c.survives]
     assert pruned, "precondition: some cluster is pruned with equal weights"
     target = pruned[0]
@@ -274,7 +274,7 @@ def test_skill_weights_change_pruning_end_to_end():
     assert 2 <= len(reached) and target.coverage <= 0.5
     demos = DemoSet([dataclasses.replace(d, skill="expert" if d.id in reached else "novice") for d in task.demos])
     seg2 = TSCDL()
-    skilled = seg2.fit(demos)
+    skilled = seg2.fit_predict(demos)
     # weights change only the pruning: the same candidates in the same clusters
     np.testing.assert_array_equal(seg2.stage_.labels, seg.stage_.labels)
     np.testing.assert_array_equal(seg2.stage_.candidates.frame, seg.stage_.candidates.frame)
@@ -285,7 +285,7 @@ def test_skill_weights_change_pruning_end_to_end():
     assert {t.demo for t in skilled.transitions if t.cluster == target.id} == set(reached)
     assert not any(t.cluster == target.id for t in equal.transitions)
     # and the same demos with weights="equal" ignore the skills
-    assert TSCDL(weights="equal").fit(demos).to_frame().equals(equal.to_frame())
+    assert TSCDL(weights="equal").fit(demos).result_.to_frame().equals(equal.to_frame())
 
 
 # -- validation --------------------------------------------------------------------------------------------------------
@@ -307,3 +307,14 @@ def test_result_round_trips_through_json(fitted, tmp_path):
     _, result = fitted
     back = SegmentationResult.load(result.save(tmp_path / "result.json"))
     assert back.to_frame().equals(result.to_frame())
+
+
+def test_estimator_contract(task):
+    """fit returns self with result_, fit_predict returns the result, predict segments new demos, one get_params."""
+    seg = TSCDL(random_state=0)
+    assert seg.fit(task.demos) is seg and isinstance(seg.result_, SegmentationResult)
+    again = TSCDL(random_state=0).fit_predict(task.demos)
+    assert isinstance(again, SegmentationResult) and again.to_frame().equals(seg.result_.to_frame())
+    assert isinstance(seg.predict(task.demos), SegmentationResult)
+    assert seg.get_params()["random_state"] == 0 and seg.clone().get_params() == seg.get_params()
+    assert not hasattr(seg, "segment")

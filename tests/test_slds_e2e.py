@@ -17,7 +17,7 @@ def _f1(preset, task, seed):
     seg = load_model(preset).build(random_state=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = seg.fit(task.demos)
+        result = seg.fit(task.demos).result_
     pred = result.predicted_frames(min_p=0.5)
     ids = task.demos.ids
     return boundary_scores_many([task.truth[d] for d in ids], [pred[d] for d in ids], tol=3).f1, result

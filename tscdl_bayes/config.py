@@ -82,12 +82,6 @@ def _load_class(spec: str):
     return getattr(importlib.import_module(module), name)
 
 
-def _defaults(cls) -> dict[str, Any]:
-    sig = inspect.signature(cls.__init__)
-    return {p.name: p.default for p in sig.parameters.values() if p.name != "self" and p.kind in (
-        p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
-
-
 def _check(where: str, key: str, value: Any, spec, default: Any) -> Any:
     """``value`` checked by its spec (an OptionError naming the key, the value and what is allowed); a key whose
     class declares no spec is held to its default's type (tests/test_params.py fails for such keys)."""
@@ -173,7 +167,7 @@ class ModelPreset:
         tr_params = cls._validate_params(where, "transitions", tr, _load_class(CLUSTERERS[clusterer]))
         from tscdl_bayes.segmenter import Segmenter
 
-        seg_defaults = _defaults(Segmenter)
+        seg_defaults = Segmenter.param_defaults()
         seg_specs = specs_of(Segmenter)
         seg_params: dict[str, Any] = {}
         for section, mapping in SEGMENTER_SECTIONS.items():
@@ -205,7 +199,7 @@ class ModelPreset:
 
     @staticmethod
     def _validate_params(where: str, section: str, params: dict[str, Any], klass) -> dict[str, Any]:
-        defaults = _defaults(klass)
+        defaults = klass.param_defaults()
         specs = specs_of(klass)
         out = {}
         for key, value in params.items():

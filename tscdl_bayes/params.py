@@ -291,6 +291,12 @@ class Parameterised:
         kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
         return [p.name for p in sig.parameters.values() if p.name != "self" and p.kind in kinds]
 
+    @classmethod
+    def param_defaults(cls) -> dict[str, Any]:
+        """Each keyword's default in ``__init__`` (``inspect.Parameter.empty`` for a required one)."""
+        sig = inspect.signature(cls.__init__)
+        return {name: sig.parameters[name].default for name in cls.param_names()}
+
     def get_params(self, deep: bool = False) -> dict[str, Any]:
         """Every ``__init__`` keyword and its value; ``deep`` also expands components into their own params
         (``{"class": name, **params}``)."""

@@ -1,17 +1,19 @@
 """Segmenters: one pipeline, interchangeable change-point models (Algorithm 1 end to end).
 
 ``Segmenter`` composes the stages — states (:mod:`states`), a change-point model (:mod:`changepoints`), the shared
-transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (:mod:`transitions.jackknife`) — and
-returns a :class:`SegmentationResult`. ``TSCDL`` is the paper's point estimate with scikit-learn-style flat
-parameters; ``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot. ``segment`` applies a
-fitted segmenter to new demonstrations without refitting (``tscdl segment``).
+transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (:mod:`transitions.jackknife`). It
+keeps the scikit-learn / ruptures estimator contract: explicit keyword parameters (one ``get_params``,
+:class:`tscdl_bayes.params.Parameterised`), ``fit(demos)`` returns ``self`` with the :class:`SegmentationResult` on
+``result_``, ``fit_predict(demos)`` returns the result, and ``predict(new_demos)`` segments demonstrations the fit
+has not seen, without refitting (``tscdl segment``). ``TSCDL`` is the paper's point estimate with flat parameters;
+``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot, with the defaults of the
+``bayes-dpgmm`` and ``slds`` presets. Presets build segmenters; segmenters never read presets.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import inspect
 import pickle
 import time
 from pathlib import Path
@@ -33,16 +35,6 @@ from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_s
 __all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted"]
 
 FIT_FILE = "fit.pkl"
-
-
-def _params_of(obj: Any) -> dict[str, Any]:
-    if hasattr(obj, "get_params"):
-        try:
-            return {k: _params_of(v) if hasattr(v, "get_params") else v for k, v in obj.get_params().items()}
-        except TypeError:
-            pass
-    sig = inspect.signature(type(obj).__init__)
-    return {p: getattr(obj, p) for p in sig.parameters if p != "self" and hasattr(obj, p)}
 
 
 def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -> Any:
@@ -150,20 +142,9 @@ class Segmenter(Parameterised):
         self.progress = progress
 
     # -- parameters -------------------------------------------------------------------------------------------------
-    @classmethod
-    def param_names(cls) -> list[str]:
-        sig = inspect.signature(cls.__init__)
-        if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-            return Parameterised.param_names.__func__(Segmenter)
-        return super().param_names()
-
     def settings(self) -> dict[str, Any]:
         """Every setting, components included, as plain data (what summary.json records)."""
-        out = {}
-        for k, v in self.get_params().items():
-            out[k] = {"class": type(v).__name__, **_params_of(v)} if hasattr(v, "__dict__") and not isinstance(
-                v, (str, int, float, bool)) else v
-        return out
+        return self.get_params(deep=True)
 
     @property
     def model_name(self) -> str:
@@ -211,8 +192,9 @@ class Segmenter(Parameterised):
                   "weights": weights}
         return result, fitted
 
-    def fit(self, demos, *, checkpoint_dir: str | Path | None = None) -> SegmentationResult:
-        """Segment ``demos`` (a DemoSet or a list of Demonstrations); returns the SegmentationResult.
+    def fit(self, demos, *, checkpoint_dir: str | Path | None = None) -> "Segmenter":
+        """Segment ``demos`` (a DemoSet or a list of Demonstrations); returns ``self``, the SegmentationResult is
+        ``self.result_``.
 
         With ``jackknife=True`` the leave-one-out runs are saved under ``checkpoint_dir`` as they finish.
         """
@@ -244,17 +226,21 @@ class Segmenter(Parameterised):
             result.timings["jackknife"] = time.perf_counter() - t
         result.timings["total"] = time.perf_counter() - start
         self.result_ = result
-        return result
+        return self
+
+    def fit_predict(self, demos, *, checkpoint_dir: str | Path | None = None) -> SegmentationResult:
+        """``fit(demos)`` and return its SegmentationResult."""
+        return self.fit(demos, checkpoint_dir=checkpoint_dir).result_
 
     # -- new demonstrations ------------------------------------------------------------------------------------------
-    def segment(self, demos) -> SegmentationResult:
-        """Apply the fitted model to demonstrations that were not in the fit (no refitting).
+    def predict(self, demos) -> SegmentationResult:
+        """Segment demonstrations that were not in the fit with the fitted model (no refitting).
 
         Regimes and transition probabilities come from the fitted change-point model; transition states are
         assigned to the fitted clusters and kept when that cluster survived pruning in the fit.
         """
         if not hasattr(self, "changepoints_"):
-            raise RuntimeError("segment() needs a fitted segmenter; call fit() first")
+            raise RuntimeError("predict() needs a fitted segmenter; call fit() first")
         demos = _as_demoset(demos)
         if "K" in self.modality and tuple(demos.columns) != self.columns_:
             fit_cols, new_cols = list(self.columns_), list(demos.columns)
@@ -392,30 +378,89 @@ class TSCDL(Segmenter):
         )
 
 
-class _PresetSegmenter(Segmenter):
-    """A Segmenter whose defaults are those of a preset in models/ (so Python and the CLI agree)."""
+class BayesianTSC(Segmenter):
+    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture: the
+    ``bayes-dpgmm`` preset (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to
+    the preset's ``BayesDPGMM`` / ``BayesNestedClusterer``; every other keyword is a Segmenter's."""
 
-    preset: str = ""
+    def __init__(
+        self,
+        *,
+        changepoints: ChangepointModel | None = None,
+        clusterer: TransitionClusterer | None = None,
+        modality: str = "K",
+        standardize: bool = True,
+        rho: float = 0.5,
+        pruning_level: str = "inner",
+        weights: str = "auto",
+        n_draws: int = 200,
+        interval: float = 0.9,
+        min_p: float = 0.05,
+        event_method: str = "kmeans",
+        min_gap: int = 3,
+        interval_pad: int = 1,
+        fit_draws: int = 25,
+        jackknife: bool = False,
+        jackknife_method: str = "dpgmm",
+        alpha4: float = 1.0,
+        random_state: int | None = 0,
+        name: str | None = "bayes-dpgmm",
+        progress: bool | None = None,
+    ):
+        from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
+        from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
 
-    def __init__(self, **params):
-        from tscdl_bayes.config import load_model
-
-        defaults = load_model(self.preset).build().get_params()
-        unknown = set(params) - set(defaults)
-        if unknown:
-            raise TypeError(f"{type(self).__name__} got unexpected parameters {sorted(unknown)}")
-        super().__init__(**{**defaults, **params})
-
-
-class BayesianTSC(_PresetSegmenter):
-    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture
-    (the ``bayes-dpgmm`` preset's settings; any Segmenter keyword overrides them)."""
-
-    preset = "bayes-dpgmm"
+        super().__init__(
+            changepoints=changepoints if changepoints is not None else BayesDPGMM(
+                window=3, window_mode="centred", basis="difference", truncation=10, alpha=1.0, covariance="lowrank",
+                rank=1, guide="normal", restarts=3),
+            clusterer=clusterer if clusterer is not None else BayesNestedClusterer(
+                order="kinematic-first", alpha1=1.0, alpha2=1.0, num_steps=600),
+            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
+            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
+            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
+        )
 
 
-class SLDSTSC(_PresetSegmenter):
-    """TSC with the explicit switching linear dynamical system as its change-point model (the ``slds`` preset's
-    settings; any Segmenter keyword overrides them)."""
+class SLDSTSC(Segmenter):
+    """TSC with the explicit switching linear dynamical system as its change-point model: the ``slds`` preset
+    (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the preset's ``SLDS`` /
+    ``PointNestedClusterer``; every other keyword is a Segmenter's."""
 
-    preset = "slds"
+    def __init__(
+        self,
+        *,
+        changepoints: ChangepointModel | None = None,
+        clusterer: TransitionClusterer | None = None,
+        modality: str = "K",
+        standardize: bool = True,
+        rho: float = 0.5,
+        pruning_level: str = "inner",
+        weights: str = "auto",
+        n_draws: int = 200,
+        interval: float = 0.9,
+        min_p: float = 0.05,
+        event_method: str = "kmeans",
+        min_gap: int = 3,
+        interval_pad: int = 0,
+        fit_draws: int = 25,
+        jackknife: bool = False,
+        jackknife_method: str = "dpgmm",
+        alpha4: float = 1.0,
+        random_state: int | None = 0,
+        name: str | None = "slds",
+        progress: bool | None = None,
+    ):
+        from tscdl_bayes.changepoints.slds import SLDS
+
+        super().__init__(
+            changepoints=changepoints if changepoints is not None else SLDS(
+                n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
+                restarts=3),
+            clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
+            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
+            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
+            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
+        )

@@ -43,7 +43,7 @@ def main(args: argparse.Namespace) -> int:
     window = int(getattr(segmenter.changepoints_, "window", 3) or 3)
     demos = load_data(args, window)
     demos.require(segmenter.modality)
-    result = segmenter.segment(demos)
+    result = segmenter.predict(demos)
     summary = write_outputs(result, demos, out, segmenter=None,
                             data_info={"source": str(args.data), "fit": str(args.fit)}, started=started)
     print(describe_run(summary, args.out))
