@@ -17,6 +17,12 @@ from tscdl_bayes.states import (
 )
 
 
+
+def _block(win, offset: int) -> np.ndarray:
+    """The columns of the stacked windows holding x(t + offset)."""
+    j = int(np.flatnonzero(win.offsets == offset)[0])
+    return win.X[:, j * win.dim : (j + 1) * win.dim]
+
 def _demos(lengths=(7, 5), n_vis=3, offset=10.0, seed=0) -> DemoSet:
     """Demos with 2 kinematic columns (x, y) and ``n_vis`` features; demo i is shifted by ``i * offset``."""
     rng = np.random.default_rng(seed)
@@ -159,7 +165,7 @@ def test_stack_windows_never_crosses_demos(window, mode):
     # every block of every row is that row's own demo at t + offset
     for o in offsets:
         expected = np.array([space.states[i][t + o] for i, t in zip(win.demo, win.t)])
-        np.testing.assert_array_equal(win.block(int(o)), expected)
+        np.testing.assert_array_equal(_block(win, int(o)), expected)
 
 
 def test_stack_windows_centred_layout():
@@ -188,7 +194,7 @@ def test_window_basis_difference_centred():
     B = window_basis(win, "difference")
     d = space.dim
     assert B.shape == win.X.shape
-    xt, xn, xp = win.block(0), win.block(1), win.block(-1)
+    xt, xn, xp = _block(win, 0), _block(win, 1), _block(win, -1)
     np.testing.assert_allclose(B[:, :d], xt)
     np.testing.assert_allclose(B[:, d : 2 * d], xt - xp)
     np.testing.assert_allclose(B[:, 2 * d :], xn - xt)

@@ -5,8 +5,10 @@ Pure functions on plain arrays; nothing here knows about demos or results. Sourc
 * :func:`silhouette` -- the paper's intrinsic metric (Section V-A, "Intrinsic metric"): mean Euclidean silhouette of
   the transition states under their cluster labels, rescaled to [0, 1].
 * :func:`transition_state_nmi` -- the paper's extrinsic metric (Section V-A, "Extrinsic metric",
-  NMI(T, L) = I(T, L) / sqrt(H(T) H(L))) computed the way the authors' code does (one sample per surviving
-  transition; see ``notes/original-code.md``, "How the authors computed their metrics").
+  NMI(T, L) = I(T, L) / sqrt(H(T) H(L))) computed the way the authors' released code does: not per frame, but one
+  sample per surviving transition state, whose true label is the nearest manual transition written
+  ``"previous -> current"`` and whose predicted label is its cluster, scored by scikit-learn's
+  ``normalized_mutual_info_score`` with ``average_method="geometric"`` (the paper's sqrt(H(T) H(L))).
 * :func:`frame_nmi`, :func:`frame_ari`, :func:`frame_accuracy`, :func:`boundary_scores` -- the per-frame
   segmentation metrics common in the later literature, reported beside the paper's so results can be compared
   either way.

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Transition", "TransitionCluster", "JackknifeWindow", "SegmentationResult", "TRANSITION_COLUMNS"]
+__all__ = ["Transition", "TransitionCluster", "JackknifeWindow", "PosteriorDraws", "SegmentationResult", "TRANSITION_COLUMNS"]
 
 NAN = float("nan")
 
@@ -106,8 +106,29 @@ def _clean(value: Any) -> Any:
 
 
 @dataclass
+class PosteriorDraws:
+    """The joint posterior draws behind a Bayesian result, as plain arrays (what ``posterior.nc`` is written from).
+
+    ``variables``: name -> (array with a leading draw axis S, names of the other dims): the change-point model's
+    globals, the transition-state mixture's (prefixed ``ts_``), per cluster ``cluster_survives`` and
+    ``cluster_coverage``, per reported transition ``transition_time`` (1-based frame, NaN in draws without it) and
+    ``transition_exists``. ``coords``: coordinate values by dim. ``states`` (M, d) with ``state_columns``,
+    ``state_demo`` and ``state_frame`` (1-based): the states x(t) the model saw. Kept in memory only (result.json
+    does not hold them; ``posterior.nc`` does).
+    """
+
+    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]]
+    coords: dict[str, Any]
+    states: np.ndarray | None = None
+    state_columns: list[str] = field(default_factory=list)
+    state_demo: np.ndarray | None = None
+    state_frame: np.ndarray | None = None
+
+
+@dataclass
 class SegmentationResult:
-    """What every segmenter's ``fit`` returns (design.md, "Contracts worth keeping")."""
+    """The one result type: every segmenter's ``fit`` leaves one on ``result_`` (``fit_predict`` returns it), and
+    every output file is derived from it."""
 
     model: str
     settings: dict[str, Any]
@@ -123,6 +144,8 @@ class SegmentationResult:
     diagnostics: dict[str, Any] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     posterior_path: str | None = None
+    #: the joint draws of a Bayesian fit (``Segmenter.fit``; None for a point estimate, ``predict`` and ``load``)
+    draws: PosteriorDraws | None = field(default=None, repr=False, compare=False)
 
     # -- views ----------------------------------------------------------------------------------------------------
     @property

@@ -25,14 +25,14 @@ from tscdl_bayes.changepoints.base import ChangepointModel
 from tscdl_bayes.data.demo import DemoSet, Demonstration
 from tscdl_bayes.errors import InputError
 from tscdl_bayes.params import Anything, Bool, Choice, Float, Int, Optional, Parameterised, Str
-from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.result import PosteriorDraws, SegmentationResult
 from tscdl_bayes.states import build_states
 from tscdl_bayes.transitions.candidates import collect_candidates
 from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionClusterer
 from tscdl_bayes.transitions.jackknife import attach_windows, data_key, jackknife_windows, run_jackknife
 from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_stage
 
-__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted"]
+__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted", "posterior_draws"]
 
 FIT_FILE = "fit.pkl"
 
@@ -46,6 +46,41 @@ def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -
     if progress is not None and hasattr(comp, "progress"):
         comp.progress = progress
     return comp
+
+
+def posterior_draws(fitted: dict[str, Any], n_draws: int, seed: int = 0) -> PosteriorDraws:
+    """The joint draws of a fit as plain arrays (the result carries them; ``posterior.nc`` is written from them):
+    S draws of both mixtures' globals, each cluster's survival and coverage in each draw, and each reported
+    transition's frame in the draws that have it."""
+    S = int(n_draws)
+    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
+    cp, ts, stage, space = fitted["changepoints"], fitted["clusterer"], fitted["stage"], fitted["space"]
+    if hasattr(cp, "global_draws"):
+        variables.update(cp.global_draws(S, seed))
+    if hasattr(ts, "global_draws"):
+        for name, (arr, dims) in ts.global_draws(S, seed).items():
+            variables[f"ts_{name}"] = (arr, tuple(f"ts_{d}" for d in dims))
+    pr = stage.pruning
+    variables["cluster_survives"] = (pr.survives.astype(np.int8), ("cluster",))
+    variables["cluster_coverage"] = (pr.coverage.astype(float), ("cluster",))
+    times = np.full((S, len(stage.transitions)), np.nan)
+    for j, (draws, t) in enumerate(stage.event_draws):
+        times[draws, j] = t + 1.0
+    variables["transition_time"] = (times, ("transition_id",))
+    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
+    coords = {
+        "cluster": list(pr.clusters),
+        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
+        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
+    }
+    return PosteriorDraws(
+        variables=variables,
+        coords=coords,
+        states=np.vstack(space.states),
+        state_columns=list(space.columns),
+        state_demo=np.concatenate([[d] * len(s) for d, s in zip(space.ids, space.states)]),
+        state_frame=np.concatenate([np.arange(1, len(s) + 1) for s in space.states]),
+    )
 
 
 def _as_demoset(demos) -> DemoSet:
@@ -210,6 +245,8 @@ class Segmenter(Parameterised):
         self.survivors_ = {c.id for c in result.clusters if c.survives}
         self.columns_ = tuple(demos.columns)
         self.n_visual_ = demos.n_visual
+        if result.is_bayesian:
+            result.draws = posterior_draws(fitted, result.n_draws, seed=self.random_state or 0)
         if self.jackknife:
             if len(demos) < 3:
                 raise InputError(demos.root or "demos", f"the jackknife needs at least 3 demos, got {len(demos)}",

@@ -159,11 +159,6 @@ class Windows:
         """Row indices of demo ``i`` (consecutive, in time order)."""
         return np.flatnonzero(self.demo == i)
 
-    def block(self, offset: int) -> np.ndarray:
-        """The columns holding x(t + offset)."""
-        j = int(np.flatnonzero(self.offsets == offset)[0])
-        return self.X[:, j * self.dim : (j + 1) * self.dim]
-
 
 def stack_windows(space: StateSpace, window: int = 3, mode: str = "centred") -> Windows:
     """Stack x(t + o) for o in ``window_offsets`` per demo; windows never cross demo boundaries."""

@@ -11,9 +11,16 @@ from tscdl_bayes.changepoints.point import PointDPGMM
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.metrics import boundary_scores
 from tscdl_bayes.states import StateSpace, build_states
-from tscdl_bayes.transitions.candidates import merge_close
 
 TOL = 3
+
+
+def merge_close(frames: np.ndarray, min_gap: int) -> np.ndarray:
+    """Keep the last of every run of sorted frames whose gaps are < ``min_gap`` (collect_candidates' rule)."""
+    frames = np.asarray(frames)
+    if min_gap <= 1 or len(frames) < 2:
+        return frames
+    return frames[np.append(np.diff(frames) >= min_gap, True)]
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tscdl_bayes.data import Demonstration, DemoSet, load_demos, read_demo_folder, write_demo_folder
-from tscdl_bayes.data.folder import labels_to_segments, segments_to_labels
+from tscdl_bayes.data.tables import labels_to_segments, segments_to_labels
 from tscdl_bayes.data.load import detect_format, standardize_demos
 from tscdl_bayes.data.video import count_frames, load_video, write_video
 from tscdl_bayes.errors import InputError

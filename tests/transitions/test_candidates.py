@@ -7,7 +7,7 @@ import pytest
 
 from tscdl_bayes.changepoints.base import RegimePosterior
 from tscdl_bayes.states import StateSpace
-from tscdl_bayes.transitions.candidates import collect_candidates, merge_close
+from tscdl_bayes.transitions.candidates import collect_candidates
 
 
 @pytest.mark.parametrize(
@@ -23,8 +23,14 @@ from tscdl_bayes.transitions.candidates import collect_candidates, merge_close
         ([], 3, []),
     ],
 )
-def test_merge_close(frames, min_gap, expected):
-    assert merge_close(np.array(frames, dtype=int), min_gap).tolist() == expected
+def test_close_change_points_merge_into_the_last(frames, min_gap, expected):
+    T = 40
+    path = np.zeros(T, int)
+    for f in frames:  # a change point at f: the regime changes after frame f
+        path[f + 1:] += 1
+    post = RegimePosterior.from_point_paths([np.arange(T)], [path], n_regimes=len(frames) + 1)
+    space = StateSpace([np.arange(float(T))[:, None]], ["a"], "K", 1, 0, ["x"], np.zeros(1), np.ones(1))
+    assert collect_candidates(post, space, min_gap).frame.tolist() == expected
 
 
 def _space():
@@ -85,14 +91,13 @@ def test_merging_never_crosses_draws():
     assert cand.vis.shape == (2, 0)  # modality K: an empty visual part
 
 
-def test_point_estimate_candidates_weigh_one_and_subset():
+def test_point_estimate_candidates_weigh_one():
     post = RegimePosterior.from_point_paths([np.arange(1, 10)], [np.repeat([0, 1, 2], 3)], n_regimes=3)
     space = StateSpace([np.arange(11.0)[:, None]], ["a"], "K", 1, 0, ["x"], np.zeros(1), np.ones(1))
     cand = collect_candidates(post, space)
     assert cand.frame.tolist() == [3, 6] and cand.weight.tolist() == [1.0, 1.0]
     np.testing.assert_array_equal(cand.kin[:, 0], [3.0, 6.0])
-    sub = cand.subset(np.array([False, True]))
-    assert sub.frame.tolist() == [6] and sub.kin.tolist() == [[6.0]] and sub.n_draws == 1
+    assert cand.n_draws == 1
 
 
 def test_no_change_points():

@@ -7,7 +7,7 @@ import pytest
 
 from tscdl_bayes.data.demo import Demonstration, DemoSet
 from tscdl_bayes.errors import InputError
-from tscdl_bayes.transitions.pruning import coverage, outer_of, prune_draws
+from tscdl_bayes.transitions.pruning import outer_of, prune_draws
 
 
 def _demos(skills):
@@ -140,12 +140,14 @@ def test_outer_level_with_unnested_names():
     assert _survivors(res) == {"K1"}
 
 
-def test_coverage_helper():
-    demo = np.array([0, 0, 1, 2, 2])
-    labels = np.array(["A", "A", "A", "B", "A"])
-    cov = coverage(demo, labels, np.array([0.5, 0.3, 0.2]))
-    assert cov == pytest.approx({"A": 1.0, "B": 0.2})
+def test_outer_of():
     assert outer_of("K2.Z1") == "K2" and outer_of("K3") == "K3"
+
+
+def test_clusters_sort_in_natural_order():
+    draw, demo, labels = _one_draw({"K10": [0], "K2": [1], "K1.Z10": [2], "K1.Z2": [3]})
+    res = prune_draws(draw, demo, labels, np.full(4, 0.25), 0.5, 1)
+    assert list(res.clusters) == ["K1.Z2", "K1.Z10", "K2", "K10"]
 
 
 def test_no_candidates():

@@ -37,7 +37,9 @@ def test_fit_rows_keep_everything_when_there_are_few_draws_or_fit_draws_is_zero(
 
 
 def test_draws_without_candidates_still_count_in_the_weight():
-    cand = _cand(100).subset(np.repeat(np.arange(100) % 2 == 0, 3))  # odd draws found no change point
+    full, keep = _cand(100), np.repeat(np.arange(100) % 2 == 0, 3)  # odd draws found no change point
+    cand = Candidates(draw=full.draw[keep], demo=full.demo[keep], frame=full.frame[keep], kin=full.kin[keep],
+                      vis=full.vis[keep], weight=full.weight[keep], rel_time=full.rel_time[keep], n_draws=100)
     rows, n_fit = _fit_rows(cand, 0)
     assert n_fit == 100  # weights stay 1/S: the draws without candidates are evidence too
 

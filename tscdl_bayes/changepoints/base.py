@@ -1,4 +1,4 @@
-"""The contract every change-point model keeps (design.md, "Contracts worth keeping").
+"""The contract every change-point model keeps.
 
 A change-point model takes the states of all demos and returns, per demo, draws of the regime path and the per-step
 transition probability: a :class:`RegimePosterior`. A point estimate is the one-draw case, so the transition-state

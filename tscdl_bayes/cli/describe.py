@@ -12,7 +12,7 @@ import statistics
 from collections import Counter
 
 from tscdl_bayes.data.demo import SKILL_WEIGHTS, Demonstration, DemoSet
-from tscdl_bayes.data.folder import natural_key, labels_to_segments
+from tscdl_bayes.data.tables import labels_to_segments, natural_key
 from tscdl_bayes.data.jigsaws import KINEMATICS_CHOICES
 from tscdl_bayes.data.load import load_demos
 from tscdl_bayes.data.video import count_frames

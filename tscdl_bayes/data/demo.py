@@ -179,12 +179,11 @@ class Demonstration:
         return self.labels is not None and any(lab is not None for lab in self.labels)
 
     def label_boundaries(self) -> np.ndarray:
-        """0-based frames t whose label differs from frame t+1's (both labelled): the manual transitions."""
-        if self.labels is None:
-            return np.zeros(0, dtype=int)
-        lab = self.labels
-        out = [t for t in range(len(lab) - 1) if lab[t] is not None and lab[t + 1] is not None and lab[t] != lab[t + 1]]
-        return np.asarray(out, dtype=int)
+        """0-based frames t whose label differs from frame t+1's (both labelled): the manual transitions
+        (:func:`tscdl_bayes.metrics.label_boundaries`)."""
+        from tscdl_bayes.metrics import label_boundaries
+
+        return np.zeros(0, dtype=int) if self.labels is None else label_boundaries(self.labels)
 
     def pruning_weight(self) -> float:
         """w_i: the explicit weight, else the paper's skill weight, else 1."""
@@ -284,7 +283,8 @@ class DemoSet(Sequence[Demonstration]):
         """Normalised pruning weights w_hat_i = w_i / sum_j w_j (paper Section IV-D).
 
         ``auto``: explicit weight, else skill weight, else 1. ``equal``: all 1. ``skill``: skill weights (1 when
-        unknown). ``duration``: 1 / T_i (the camera-ready variant noted in original-code.md).
+        unknown). ``duration``: 1 / T_i (the camera-ready paper and the authors' released code weigh demos by their
+        inverse duration instead of their skill).
         """
         if scheme == "auto":
             w = np.array([d.pruning_weight() for d in self._demos], dtype=float)

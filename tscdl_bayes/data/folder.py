@@ -18,7 +18,7 @@ name (natural order: ``d2`` before ``d10``). Any other ``demos.csv`` column is a
 would otherwise be silently dropped).
 
 The paper's inputs (Section III-A: kinematics k(t), visual features z(t), skill weights of Section IV-D) map one to
-one onto these files. Helpers for numeric tables and segment lines live here too; the JIGSAWS reader shares them.
+one onto these files. The readers of numeric tables and label lines it shares with JIGSAWS are in ``tables.py``.
 """
 
 from __future__ import annotations
@@ -26,13 +26,17 @@ from __future__ import annotations
 import csv
 import re
 import shutil
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 import numpy as np
 
 from tscdl_bayes.data.demo import MIN_FRAMES, Demonstration, DemoSet, normalise_skill
+from tscdl_bayes.data.tables import (
+    blank, check_resample, is_number, labels_to_segments, list_files, natural_key, ordinal,
+    parse_numeric_rows, read_csv_rows, read_segments, segments_to_labels,
+)
 from tscdl_bayes.data.video import VIDEO_SUFFIXES, count_frames, read_frames, write_video
 from tscdl_bayes.errors import InputError
 from tscdl_bayes.fileio import atomic_dir
@@ -43,12 +47,7 @@ __all__ = [
     "is_demo_folder",
     "read_kinematics_csv",
     "read_features",
-    "read_segments",
-    "parse_numeric_rows",
-    "segments_to_labels",
-    "labels_to_segments",
-    "check_resample",
-    "natural_key",
+    "DEMOS_CSV_COLUMNS",
     "DEFAULT_RATE_HZ",
 ]
 
@@ -58,100 +57,11 @@ DEFAULT_RATE_HZ = 10.0
 _SUBFOLDERS = {"kinematics": (".csv",), "video": VIDEO_SUFFIXES, "features": (".npy",)}
 _BAD_ID = re.compile(r'[\\/\x00-\x1f:*?"<>|]')
 
-Segment = tuple[int, int, str]  # (start, end, label): 1-based inclusive frame numbers
-
-
-# -- small shared helpers --------------------------------------------------------------------------------------------
-def check_resample(value, where: str = "--resample") -> int:
-    """``value`` as a whole number >= 1 (keep every n-th frame), else an InputError."""
-    try:
-        n = int(value)
-        ok = n == value and n >= 1
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise InputError(where, f"resampling step {value!r} is not a whole number >= 1", "give e.g. 1 (keep all) or 3")
-    return n
-
-
-def natural_key(text: str) -> tuple:
-    """Sort key for natural order ("d2" before "d10"), ignoring case."""
-    return tuple(int(p) if i % 2 else p.casefold() for i, p in enumerate(re.split(r"(\d+)", text)))
-
-
-def _blank(cells: Sequence[str]) -> bool:
-    return all(not c.strip() for c in cells)
-
-
-def _read_text_lines(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8-sig").splitlines()
-    except UnicodeDecodeError as exc:
-        raise InputError(path, f"is not UTF-8 text (byte {exc.start})", "save it as plain UTF-8 text") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot be read ({exc.strerror})", "check the file and its permissions") from None
-
-
-def _read_csv_rows(path: Path) -> list[tuple[int, list[str]]]:
-    """(line number, cells) for every row of a CSV file; trailing blank rows dropped, inner blank rows kept."""
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            rows = [(reader.line_num, row) for row in reader]
-    except UnicodeDecodeError as exc:
-        raise InputError(path, f"is not UTF-8 text (byte {exc.start})", "save it as plain UTF-8 CSV") from None
-    except csv.Error as exc:
-        raise InputError(path, f"is not valid CSV ({exc})", "save it as comma-separated text") from None
-    while rows and _blank(rows[-1][1]):
-        rows.pop()
-    return rows
-
-
-def parse_numeric_rows(
-    path: Path, rows: Sequence[tuple[int, Sequence[str]]], n_cols: int, expected: str, names: Sequence[str] = ()
-) -> np.ndarray:
-    """Parse text cells into a finite (len(rows), n_cols) float array, naming the line and column of a bad cell.
-
-    ``rows`` are (line number, cells); ``expected`` completes "expected <n_cols> values (...)" in the ragged-row
-    message; ``names`` (optional column names) make column messages clearer.
-    """
-
-    def column(j: int) -> str:
-        return f"column {j + 1} ({names[j]})" if j < len(names) else f"column {j + 1}"
-
-    for line, cells in rows:
-        if _blank(cells):
-            raise InputError(path, f"line {line} is blank", "remove blank lines between the data rows")
-        if len(cells) != n_cols:
-            raise InputError(path, f"line {line} has {len(cells)} values, expected {n_cols} ({expected})",
-                             "give every row the same number of values")
-    try:
-        table = np.array([list(cells) for _, cells in rows], dtype=np.float64).reshape(len(rows), n_cols)
-    except ValueError:
-        table = None
-    if table is None:  # find the first cell that is not a number, to say where it is
-        for line, cells in rows:
-            for j, cell in enumerate(cells):
-                if not cell.strip():
-                    raise InputError(path, f"line {line}, {column(j)}: the value is missing",
-                                     "fill in every cell (interpolate gaps)")
-                if not _is_number(cell):
-                    raise InputError(path, f"line {line}, {column(j)}: {cell.strip()!r} is not a number",
-                                     "use numbers only (a dot for decimals, no units)")
-        raise InputError(path, "cannot be read as a table of numbers", "use numbers only")  # pragma: no cover
-    bad = ~np.isfinite(table)
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        raise InputError(path, f"line {rows[i][0]}, {column(j)}: value {table[i, j]} is not finite",
-                         "remove or interpolate NaN/inf values")
-    return table
-
-
 # -- the files of one demo -------------------------------------------------------------------------------------------
 def read_kinematics_csv(path: str | Path) -> tuple[tuple[str, ...], np.ndarray]:
     """Column names and the (T, k) table of ``kinematics/<id>.csv`` (header row, then one row per frame)."""
     path = Path(path)
-    rows = _read_csv_rows(path)
+    rows = read_csv_rows(path)
     if not rows:
         raise InputError(path, "is empty", "write a header row of column names, then one row per frame")
     header = [c.strip() for c in rows[0][1]]
@@ -161,20 +71,12 @@ def read_kinematics_csv(path: str | Path) -> tuple[tuple[str, ...], np.ndarray]:
     duplicates = sorted({n for n in header if header.count(n) > 1})
     if duplicates:
         raise InputError(path, f"line 1: column name {duplicates[0]!r} appears twice", "give columns unique names")
-    if all(_is_number(n) for n in header):
+    if all(is_number(n) for n in header):
         raise InputError(path, "line 1 holds numbers, not column names", "add a header row of column names")
     if len(rows) == 1:
         raise InputError(path, "has a header but no data rows", "write one row per frame")
     table = parse_numeric_rows(path, rows[1:], len(header), f"the header has {len(header)} columns", header)
     return tuple(header), table
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def read_features(path: str | Path) -> np.ndarray:
@@ -199,78 +101,6 @@ def read_features(path: str | Path) -> np.ndarray:
     return arr
 
 
-def read_segments(path: str | Path, n_frames: int) -> list[Segment]:
-    """The ``start end label`` lines of a label file, checked against a demo of ``n_frames`` frames.
-
-    Frame numbers are 1-based and inclusive (the JIGSAWS transcription convention); blank lines and lines starting
-    with ``#`` are skipped; the label is the rest of the line. Segments must not overlap.
-    """
-    path = Path(path)
-    segments: list[tuple[int, Segment]] = []
-    for line, text in enumerate(_read_text_lines(path), start=1):
-        if not text.strip() or text.lstrip().startswith("#"):
-            continue
-        segments.append((line, _parse_segment(path, line, text, n_frames)))
-    _check_no_overlap(path, segments)
-    return [seg for _, seg in segments]
-
-
-def _parse_segment(path: Path, line: int, text: str, n_frames: int) -> Segment:
-    parts = text.split(None, 2)
-    if len(parts) != 3 or not parts[2].strip():
-        raise InputError(path, f"line {line}: expected 'start end label', got {text.strip()!r}",
-                         "write one segment per line, e.g. '1 40 G1'")
-    bounds = []
-    for name, value in zip(("start", "end"), parts[:2]):
-        if not re.fullmatch(r"[+-]?\d+", value):
-            raise InputError(path, f"line {line}: {name} {value!r} is not a whole frame number",
-                             "frame numbers are whole numbers, 1-based")
-        bounds.append(int(value))
-    start, end = bounds
-    if start < 1:
-        raise InputError(path, f"line {line}: start {start} is before frame 1", "frame numbers are 1-based")
-    if start > end:
-        raise InputError(path, f"line {line}: start {start} is after end {end}",
-                         "write 'start end label', start <= end")
-    if end > n_frames:
-        raise InputError(path, f"line {line}: segment {start}-{end} goes beyond the demo's last frame {n_frames}",
-                         "label only frames the demo has")
-    return start, end, parts[2].strip()
-
-
-def _check_no_overlap(path: Path, segments: list[tuple[int, Segment]]) -> None:
-    ordered = sorted(segments, key=lambda item: item[1][0])
-    for (line_a, (sa, ea, _)), (line_b, (sb, eb, _)) in zip(ordered, ordered[1:]):
-        if sb <= ea:
-            first, second = sorted([(line_a, sa, ea), (line_b, sb, eb)])
-            raise InputError(path, f"line {second[0]}: frames {second[1]}-{second[2]} overlap line {first[0]} "
-                             f"({first[1]}-{first[2]})", "give every frame at most one label")
-
-
-def segments_to_labels(segments: Iterable[Segment], n_frames: int, first_frame: int = 1) -> np.ndarray:
-    """Per-frame labels (object array, ``None`` = unlabelled) for frames ``first_frame .. first_frame+n_frames-1``."""
-    labels = np.full(n_frames, None, dtype=object)
-    for start, end, label in segments:
-        lo, hi = max(start - first_frame, 0), min(end - first_frame + 1, n_frames)
-        if lo < hi:
-            labels[lo:hi] = label
-    return labels
-
-
-def labels_to_segments(labels: Sequence[str | None]) -> list[Segment]:
-    """Run-length ``(start, end, label)`` segments, 1-based inclusive, of per-frame labels (``None`` runs skipped)."""
-    out: list[Segment] = []
-    for t, lab in enumerate(labels):
-        if lab is None:
-            continue
-        if out and out[-1][2] == lab and out[-1][1] == t:
-            out[-1] = (out[-1][0], t + 1, lab)
-        else:
-            out.append((t + 1, t + 1, lab))
-    return out
-
-
-# -- reading a folder ------------------------------------------------------------------------------------------------
 @dataclass
 class _DemoFiles:
     kinematics: Path | None = None
@@ -299,20 +129,6 @@ def is_demo_folder(path: str | Path) -> bool:
     return any((path / sub).is_dir() for sub in _SUBFOLDERS)
 
 
-def _listing(folder: Path, suffixes: Sequence[str]) -> dict[str, Path]:
-    """stem -> file for the files in ``folder`` with one of ``suffixes``; stems equal up to case are duplicates."""
-    found: dict[str, Path] = {}
-    for path in sorted(folder.iterdir()):
-        if path.name.startswith(".") or not path.is_file() or path.suffix.lower() not in suffixes:
-            continue
-        clash = next((p for s, p in found.items() if s.casefold() == path.stem.casefold()), None)
-        if clash is not None:
-            raise InputError(path, f"duplicate demo id: {clash.name} and {path.name} name the same demo",
-                             "keep one file per demo (ids that differ only by case count as the same)")
-        found[path.stem] = path
-    return found
-
-
 def _scan(root: Path) -> dict[str, _DemoFiles]:
     """Find every demo's files, checking for duplicate ids and for labels without a demo."""
     demos: dict[str, _DemoFiles] = {}
@@ -321,7 +137,7 @@ def _scan(root: Path) -> dict[str, _DemoFiles]:
         folder = root / sub
         if not folder.is_dir():
             continue
-        listing = _listing(folder, suffixes)
+        listing = list_files(folder, suffixes)
         if sub == "kinematics" and not listing:
             others = sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))[:3]
             seen = f" (found {', '.join(others)})" if others else ""
@@ -338,7 +154,7 @@ def _scan(root: Path) -> dict[str, _DemoFiles]:
                          "put kinematics/<id>.csv, video/<id>.avi|.mp4 or features/<id>.npy files in it")
     labels = root / "labels"
     if labels.is_dir():
-        for stem, path in _listing(labels, (".txt",)).items():
+        for stem, path in list_files(labels, (".txt",)).items():
             if stem not in demos:
                 raise InputError(path, f"labels for an unknown demo {stem!r}",
                                  "name it after a kinematics/, video/ or features/ file, or remove it")
@@ -353,7 +169,7 @@ DEMOS_CSV_COLUMNS = ("id", "skill", "weight")
 def _read_demos_csv(path: Path, known: Iterable[str]) -> tuple[list[str], dict[str, _DemoMeta]]:
     """The ids listed in ``demos.csv`` (in order) and their skill and weight."""
     known = set(known)
-    rows = _read_csv_rows(path)
+    rows = read_csv_rows(path)
     if not rows:
         raise InputError(path, "is empty", "write a header row with an 'id' column, or remove the file")
     header = [c.strip().lower() for c in rows[0][1]]
@@ -369,7 +185,7 @@ def _read_demos_csv(path: Path, known: Iterable[str]) -> tuple[list[str], dict[s
     meta: dict[str, _DemoMeta] = {}
     lines: dict[str, int] = {}
     for line, cells in rows[1:]:
-        if _blank(cells):
+        if blank(cells):
             continue
         if len(cells) != len(header):
             raise InputError(path, f"line {line} has {len(cells)} cells, the header has {len(header)}",
@@ -443,10 +259,10 @@ def _read_demo(
                 raise InputError(files.video, f"has {n_video} frames, but {primary} has {length} rows",
                                  "frame i of the video must show row i")
             raise InputError(files.video, f"has {n_video} frames, but {primary} has {length} rows after keeping "
-                             f"every {_ordinal(resample)} of its {raw_length}",
+                             f"every {ordinal(resample)} of its {raw_length}",
                              "the video is not resampled: frame i must show row i of the resampled data")
     if length < min_frames:
-        after = "" if resample == 1 else f" after keeping every {_ordinal(resample)}"
+        after = "" if resample == 1 else f" after keeping every {ordinal(resample)}"
         raise InputError(files.primary, f"has {length} frames{after}, fewer than the window length {min_frames}",
                          "drop this demo or use a shorter window")
     labels = None
@@ -466,11 +282,6 @@ def _read_demo(
         source=str(files.primary),
         min_frames=min_frames,
     )
-
-
-def _ordinal(n: int) -> str:
-    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
-    return f"{n}{suffix}"
 
 
 def read_demo_folder(

@@ -7,7 +7,7 @@
     <Task>/video/<demo>_capture1.avi, <demo>_capture2.avi       left and right cameras, 30 fps
     <Task>/meta_file_<Task>.txt                                 demo name, skill E/I/N, then rating scores
 
-Kinematic columns (``/work/shared/notes/original-code.md``, "JIGSAWS layout"): 1-38 master, 39-76 slave; four arms
+Kinematic columns (JIGSAWS documentation, Gao et al. 2014, "kinematics"): 1-38 master, 39-76 slave; four arms
 of 19 values each, in file order MTML (master left), MTMR (master right), PSM1 (slave left), PSM2 (slave right).
 They are named ``<arm>_<quantity>``:
 
@@ -35,14 +35,14 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.data.demo import MIN_FRAMES, Demonstration, DemoSet, normalise_skill
-from tscdl_bayes.data.folder import (
-    _listing,
-    natural_key,
-    _ordinal,
-    _read_text_lines,
+from tscdl_bayes.data.tables import (
     check_resample,
+    list_files,
+    natural_key,
+    ordinal,
     parse_numeric_rows,
     read_segments,
+    read_text_lines,
     segments_to_labels,
 )
 from tscdl_bayes.data.video import count_frames
@@ -96,7 +96,7 @@ def is_jigsaws_task(path: str | Path) -> bool:
 def read_jigsaws_kinematics(path: str | Path) -> np.ndarray:
     """All 76 columns of one ``kinematics/AllGestures/*.txt`` file as a (T, 76) array at 30 Hz."""
     path = Path(path)
-    rows = [(line, text.split()) for line, text in enumerate(_read_text_lines(path), start=1)]
+    rows = [(line, text.split()) for line, text in enumerate(read_text_lines(path), start=1)]
     while rows and not rows[-1][1]:
         rows.pop()
     if not rows:
@@ -121,7 +121,7 @@ def _read_meta(path: Path, known: set[str]) -> dict[str, str | None]:
     """demo -> skill from ``meta_file_<Task>.txt`` (name, skill E/I/N, then scores; whitespace-separated)."""
     skills: dict[str, str | None] = {}
     lines: dict[str, int] = {}
-    for line, text in enumerate(_read_text_lines(path), start=1):
+    for line, text in enumerate(read_text_lines(path), start=1):
         fields = text.split()
         if not fields:
             continue
@@ -147,7 +147,7 @@ def _transcriptions(root: Path, known: set[str]) -> dict[str, Path]:
     folder = root / "transcriptions"
     if not folder.is_dir():
         return {}
-    found = _listing(folder, (".txt",))
+    found = list_files(folder, (".txt",))
     for stem, path in found.items():
         if stem not in known:
             raise InputError(path, f"transcription for an unknown demo {stem!r} (no kinematics/AllGestures/{stem}.txt)",
@@ -176,7 +176,7 @@ def _read_demo(
     kinematics = raw[first - 1 : last : resample, columns]
     if len(kinematics) < min_frames:
         raise InputError(kin_path, f"has {len(kinematics)} frames after cropping to frames {first}-{last} and keeping "
-                         f"every {_ordinal(resample)} row, fewer than the window length {min_frames}",
+                         f"every {ordinal(resample)} row, fewer than the window length {min_frames}",
                          "drop this demo or use a shorter window")
     video = root / "video" / f"{demo_id}_capture1.avi"
     if video.is_file():
@@ -220,7 +220,7 @@ def read_jigsaws(
     kin_dir = root / "kinematics" / "AllGestures"
     if not kin_dir.is_dir():
         raise InputError(kin_dir, "folder not found", "point to a JIGSAWS task folder (e.g. Suturing/)")
-    files = _listing(kin_dir, (".txt",))
+    files = list_files(kin_dir, (".txt",))
     if not files:
         raise InputError(kin_dir, "holds no .txt kinematics files", "restore them from the JIGSAWS release")
     known = set(files)

@@ -1,8 +1,9 @@
 """``load_demos``: the one entry point for data on disk, a demo folder or a JIGSAWS task folder.
 
 The format is detected from the folder's contents (:func:`detect_format`); both readers return a validated
-:class:`~tscdl_bayes.data.demo.DemoSet`. Optional per-demo standardisation of the kinematics follows the authors'
-preprocessing (``/work/shared/notes/original-code.md``: "per-demo standardisation of kinematics").
+:class:`~tscdl_bayes.data.demo.DemoSet`. Optional per-demo standardisation of the kinematics (each demo's columns
+z-scored on their own) follows the preprocessing of the authors' released code, which z-scores every JIGSAWS demo's
+kinematics after downsampling 30 Hz -> 10 Hz (paper Section V-C).
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.data.demo import MIN_FRAMES, DemoSet
-from tscdl_bayes.data.folder import check_resample, is_demo_folder, read_demo_folder
+from tscdl_bayes.data.folder import is_demo_folder, read_demo_folder
+from tscdl_bayes.data.tables import check_resample
 from tscdl_bayes.data.jigsaws import JIGSAWS_RESAMPLE, KINEMATICS_CHOICES, is_jigsaws_task, read_jigsaws
 from tscdl_bayes.errors import InputError
 

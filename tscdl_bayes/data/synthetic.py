@@ -60,7 +60,7 @@ __all__ = [
     "STEP",
 ]
 
-#: The authors' five targets (original-code.md, "The synthetic task").
+#: The five targets of the authors' released code for the synthetic task (paper Section V-B.1, Fig. 4).
 TARGETS = np.array([[1.0, 1.0], [3.0, 10.0], [5.0, 2.0], [7.0, 9.0], [10.0, 1.0]])
 #: The plotted area, [-5, 15] in both coordinates.
 WORKSPACE = (-5.0, 15.0)

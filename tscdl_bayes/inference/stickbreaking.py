@@ -6,29 +6,21 @@ and sets
     pi_k = beta_k * prod_{j<k} (1 - beta_j)      (k < K),        pi_K = prod_{j<K} (1 - beta_j),
 
 so the weights sum to one exactly. Everything here works on log weights, computed from log(beta) and log(1 - beta)
-(or from the logits of beta), so a weight of 1e-300 is still representable and no ``log(0)`` appears. The functions
+so a weight of 1e-300 is still representable and no ``log(0)`` appears. The functions
 take arrays (any leading batch shape, sticks on the last axis) and know nothing about a model.
 """
 
 from __future__ import annotations
 
-import math
-from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 
 __all__ = [
-    "StickSummary",
     "stick_breaking_log_weights",
-    "stick_breaking_log_weights_from_logits",
     "stick_breaking_weights",
     "sticks_from_weights",
-    "prior_mean_weights",
     "dp_expected_clusters",
-    "expected_used_components",
     "expected_occupied_components",
-    "summarize_sticks",
 ]
 
 _TINY = 1e-300
@@ -37,17 +29,6 @@ _TINY = 1e-300
 def _cat_zero(x: torch.Tensor, front: bool) -> torch.Tensor:
     zero = torch.zeros(x.shape[:-1] + (1,), dtype=x.dtype, device=x.device)
     return torch.cat([zero, x] if front else [x, zero], dim=-1)
-
-
-def stick_breaking_log_weights_from_logits(logits: torch.Tensor) -> torch.Tensor:
-    """log pi from the logits of the sticks, beta_k = sigmoid(logits_k).
-
-    Shapes: ``logits`` (..., K-1) -> (..., K). log(beta) = -softplus(-l) and log(1 - beta) = -softplus(l), both
-    exact for any finite l.
-    """
-    log_beta = -F.softplus(-logits)
-    log_rest = -F.softplus(logits)
-    return _cat_zero(log_beta, front=False) + _cat_zero(torch.cumsum(log_rest, dim=-1), front=True)
 
 
 def stick_breaking_log_weights(beta: torch.Tensor, eps: float = 0.0) -> torch.Tensor:
@@ -80,14 +61,6 @@ def sticks_from_weights(weights: torch.Tensor, lo: float = 1e-4, hi: float = 1.0
     return beta[..., :-1].clamp(lo, hi)
 
 
-def prior_mean_weights(alpha: float, K: int, dtype=torch.float64) -> torch.Tensor:
-    """E[pi_k] under Beta(1, alpha) sticks: (1/(1+alpha)) (alpha/(1+alpha))^(k-1), the last one taking the rest."""
-    a = float(alpha)
-    k = torch.arange(K - 1, dtype=dtype)
-    head = (1.0 / (1.0 + a)) * (a / (1.0 + a)) ** k
-    return torch.cat([head, (1.0 - head.sum()).clamp_min(0.0).reshape(1)])
-
-
 def dp_expected_clusters(alpha: float, n: int) -> float:
     """E[number of clusters among n draws] under a DP(alpha): sum_{i<n} alpha / (alpha + i)
     = alpha (digamma(alpha + n) - digamma(alpha))."""
@@ -95,15 +68,6 @@ def dp_expected_clusters(alpha: float, n: int) -> float:
         return 0.0
     a = torch.tensor(float(alpha), dtype=torch.float64)
     return float(a * (torch.digamma(a + n) - torch.digamma(a)))
-
-
-def expected_used_components(log_weights: torch.Tensor, n: int | float) -> torch.Tensor:
-    """E[#components holding at least one of n points drawn from pi]: sum_k 1 - (1 - pi_k)^n.
-
-    Takes log weights (..., K); computed as -expm1(n log1p(-pi)) so that tiny weights count ~n pi_k, not 0.
-    """
-    pi = torch.exp(log_weights).clamp(0.0, 1.0 - 1e-16)
-    return (-torch.expm1(float(n) * torch.log1p(-pi))).sum(dim=-1)
 
 
 def expected_occupied_components(resp: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
@@ -116,23 +80,3 @@ def expected_occupied_components(resp: torch.Tensor, weight: torch.Tensor | None
     if weight is not None:
         log_miss = log_miss * weight[..., :, None]
     return (-torch.expm1(log_miss.sum(dim=-2))).sum(dim=-1)
-
-
-class StickSummary(NamedTuple):
-    """Summary of fitted mixture weights.
-
-    weights : (K,) the weights
-    n_effective : exp(entropy of the weights), a smooth count of components in use
-    n_above : number of components with weight above the threshold
-    """
-
-    weights: torch.Tensor
-    n_effective: float
-    n_above: int
-
-
-def summarize_sticks(log_weights: torch.Tensor, threshold: float = 1e-2) -> StickSummary:
-    """Weights, perplexity and count above ``threshold`` of one weight vector (K,)."""
-    w = torch.exp(log_weights)
-    ent = -(w * log_weights.clamp_min(math.log(1e-300))).sum()
-    return StickSummary(w, float(torch.exp(ent)), int((w > threshold).sum()))

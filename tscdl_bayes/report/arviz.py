@@ -1,6 +1,9 @@
 """The only module that talks to ArviZ: a Bayesian fit as an InferenceData (``OUT/posterior.nc``).
 
-Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets). Groups:
+Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets).
+
+Everything comes from the result (``SegmentationResult.draws``, :class:`~tscdl_bayes.result.PosteriorDraws`, and
+the ELBO traces in its diagnostics), never from the fitted segmenter. Groups:
 
 - ``posterior`` (chain = 1, draw = S): the change-point model's globals (``global_draws``: stick weights, component
   means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the SLDS), the transition-state
@@ -20,9 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.fileio import atomic_path
-from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.result import PosteriorDraws, SegmentationResult
 
 __all__ = ["build_inference_data", "write_posterior"]
 
@@ -42,35 +44,7 @@ def _elbo_traces(diag: dict) -> np.ndarray | None:
     return out
 
 
-def _variables(segmenter, result: SegmentationResult, seed: int) -> tuple[dict, dict]:
-    """name -> (array with leading draw axis, dims) and the coordinates."""
-    S = int(result.n_draws)
-    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
-    cp = segmenter.changepoints_
-    if hasattr(cp, "global_draws"):
-        variables.update(cp.global_draws(S, seed))
-    ts = segmenter.clusterer_
-    if hasattr(ts, "global_draws"):
-        for name, (arr, dims) in ts.global_draws(S, seed).items():
-            variables[f"ts_{name}"] = (arr, tuple(f"ts_{d}" for d in dims))
-    stage = segmenter.stage_
-    pr = stage.pruning
-    variables["cluster_survives"] = (pr.survives.astype(np.int8), ("cluster",))
-    variables["cluster_coverage"] = (pr.coverage.astype(float), ("cluster",))
-    times = np.full((S, len(stage.transitions)), np.nan)
-    for j, (draws, t) in enumerate(stage.event_draws):
-        times[draws, j] = t + 1.0
-    variables["transition_time"] = (times, ("transition_id",))
-    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
-    coords = {
-        "cluster": list(pr.clusters),
-        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
-        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
-    }
-    return variables, coords
-
-
-def _to_inference_data(variables, coords, elbo, elbo_ts, space):
+def _to_inference_data(variables, coords, elbo, elbo_ts, draws: PosteriorDraws):
     import arviz as az
     import xarray as xr
 
@@ -96,14 +70,12 @@ def _to_inference_data(variables, coords, elbo, elbo_ts, space):
         stats["elbo_ts"] = (("ts_restart", "ts_step"), elbo_ts)
     sample_stats = xr.Dataset(stats)
     observed = None
-    if space is not None:
-        x = np.vstack(space.states)
-        demo = np.concatenate([[d] * len(s) for d, s in zip(space.ids, space.states)])
-        frame = np.concatenate([np.arange(1, len(s) + 1) for s in space.states])
+    if draws.states is not None:
+        x = draws.states
         observed = xr.Dataset(
             {"x": (("obs", "state"), x)},
-            coords={"obs": np.arange(len(x)), "state": list(space.columns), "obs_demo": ("obs", demo),
-                    "obs_frame": ("obs", frame)},
+            coords={"obs": np.arange(len(x)), "state": list(draws.state_columns), "obs_demo": ("obs", draws.state_demo),
+                    "obs_frame": ("obs", draws.state_frame)},
         )
     groups = {"posterior": posterior, "sample_stats": sample_stats}
     if observed is not None:
@@ -113,17 +85,19 @@ def _to_inference_data(variables, coords, elbo, elbo_ts, space):
         return az.InferenceData(**groups)
 
 
-def build_inference_data(segmenter, result: SegmentationResult, demos: DemoSet | None = None, seed: int = 0):
-    """The InferenceData of a fitted Bayesian segmenter and its result."""
-    variables, coords = _variables(segmenter, result, seed)
-    elbo = _elbo_traces(getattr(segmenter.changepoints_, "diagnostics_", {}))
-    elbo_ts = _elbo_traces(getattr(segmenter.clusterer_, "diagnostics_", {}))
-    return _to_inference_data(variables, coords, elbo, elbo_ts, getattr(segmenter, "space_", None))
+def build_inference_data(result: SegmentationResult):
+    """The InferenceData of a Bayesian result, from its draws (``result.draws``) and ELBO traces (diagnostics)."""
+    if result.draws is None:
+        raise ValueError("this result carries no posterior draws (a point estimate, predict(), or a loaded result)")
+    diag = result.diagnostics or {}
+    elbo = _elbo_traces(diag.get("changepoints", {}))
+    elbo_ts = _elbo_traces((diag.get("transitions") or {}).get("clusterer", {}))
+    return _to_inference_data(result.draws.variables, result.draws.coords, elbo, elbo_ts, result.draws)
 
 
-def write_posterior(segmenter, result: SegmentationResult, demos: DemoSet | None, path: str | Path) -> Path:
+def write_posterior(result: SegmentationResult, path: str | Path) -> Path:
     """Write ``posterior.nc`` (netCDF4 via h5netcdf) atomically."""
-    idata = build_inference_data(segmenter, result, demos, seed=result.seed or 0)
+    idata = build_inference_data(result)
     with atomic_path(path) as tmp:
         idata.to_netcdf(str(tmp), engine="h5netcdf")
     return Path(path)

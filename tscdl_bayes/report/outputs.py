@@ -105,15 +105,12 @@ def _write_files(result, demos, out: Path, final: Path, *, segmenter, truth, dat
     if result.jackknife is not None:
         _write_csv(result.jackknife_frame(), out / "jackknife.csv")
         files.append("jackknife.csv")
-    if segmenter is not None and hasattr(segmenter, "changepoints_") and result.is_bayesian:
-        try:
-            from tscdl_bayes.report.arviz import write_posterior
-        except ImportError:  # pragma: no cover - arviz is a dependency
-            write_posterior = None
-        if write_posterior is not None:
-            write_posterior(segmenter, result, demos, out / "posterior.nc")
-            result.posterior_path = str(final / "posterior.nc")
-            files.append("posterior.nc")
+    if result.draws is not None:
+        from tscdl_bayes.report.arviz import write_posterior
+
+        write_posterior(result, out / "posterior.nc")
+        result.posterior_path = str(final / "posterior.nc")
+        files.append("posterior.nc")
     if segmenter is not None and hasattr(segmenter, "changepoints_"):
         segmenter.save(out / "fit.pkl")
         files.append("fit.pkl")
@@ -164,10 +161,11 @@ def describe_run(summary: dict[str, Any], out: Path) -> str:
     """A short terminal report of a finished run."""
     from tscdl_bayes.report.evaluate import format_metrics
 
+    seconds = summary.get("run_time_s")
     lines = [
         f"{summary['model']}: {summary['n_demos']} demos, {summary['n_transitions']} transitions in "
-        f"{summary['n_surviving_clusters']}/{summary['n_clusters']} surviving transition-state clusters "
-        f"({summary['run_time_s']:.1f} s)",
+        f"{summary['n_surviving_clusters']}/{summary['n_clusters']} surviving transition-state clusters"
+        + ("" if seconds is None else f" ({seconds:.1f} s)"),
     ]
     metrics = summary.get("metrics") or {}
     lines.append("  " + (format_metrics({"overall": metrics}) if metrics else "no labels: metrics skipped"))

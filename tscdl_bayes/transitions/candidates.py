@@ -17,7 +17,7 @@ import numpy as np
 from tscdl_bayes.changepoints.base import RegimePosterior
 from tscdl_bayes.states import StateSpace
 
-__all__ = ["Candidates", "collect_candidates", "merge_close"]
+__all__ = ["Candidates", "collect_candidates"]
 
 
 @dataclass
@@ -35,21 +35,6 @@ class Candidates:
 
     def __len__(self) -> int:
         return len(self.frame)
-
-    def subset(self, mask: np.ndarray) -> "Candidates":
-        return Candidates(
-            self.draw[mask], self.demo[mask], self.frame[mask], self.kin[mask], self.vis[mask],
-            self.weight[mask], self.rel_time[mask], self.n_draws,
-        )
-
-
-def merge_close(frames: np.ndarray, min_gap: int) -> np.ndarray:
-    """Keep the last of every run of sorted frames whose consecutive gaps are < ``min_gap``."""
-    frames = np.asarray(frames)
-    if min_gap <= 1 or len(frames) < 2:
-        return frames
-    last_of_run = np.append(np.diff(frames) >= min_gap, True)
-    return frames[last_of_run]
 
 
 def collect_candidates(posterior: RegimePosterior, space: StateSpace, min_gap: int = 0) -> Candidates:

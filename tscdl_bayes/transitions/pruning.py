@@ -15,32 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tscdl_bayes.data.tables import natural_key
 from tscdl_bayes.errors import InputError
 
-__all__ = ["PruningResult", "coverage", "prune_draws", "outer_of"]
+__all__ = ["PruningResult", "prune_draws", "outer_of"]
 
 LEVELS = ("inner", "outer")
-
-
-def natural_key(name: str) -> tuple:
-    """Sort ``K2`` before ``K10`` and ``K1.Z2`` before ``K1.Z10``."""
-    import re
-
-    return tuple(int(p) if p.isdigit() else p for p in re.split(r"(\d+)", str(name)))
 
 
 def outer_of(name: str) -> str:
     """``K2.Z1`` -> ``K2``."""
     return str(name).split(".")[0]
-
-
-def coverage(demo: np.ndarray, labels: np.ndarray, weights: np.ndarray) -> dict[str, float]:
-    """Weighted fraction of demos reaching each cluster: sum_i w_hat_i 1(sum_n 1(CP(n) in C, n in d_i) >= 1)."""
-    out: dict[str, float] = {}
-    for c in np.unique(labels):
-        reached = np.unique(demo[labels == c])
-        out[str(c)] = float(np.sum(weights[reached]))
-    return out
 
 
 @dataclass
@@ -82,8 +67,8 @@ def prune_draws(
     weights = np.asarray(weights, dtype=float)
     labels = np.asarray(labels).astype(str)
     judged = labels if level == "inner" else np.array([outer_of(x) for x in labels], dtype=str)
-    clusters = sorted(set(labels.tolist()), key=natural_key)
-    judged_names = sorted(set(judged.tolist()), key=natural_key)
+    clusters = sorted(set(labels.tolist()), key=lambda c: natural_key(str(c)))
+    judged_names = sorted(set(judged.tolist()), key=lambda c: natural_key(str(c)))
     S, n_demo = max(n_draws, 1), len(weights)
     reach_j = np.zeros((S, len(judged_names), n_demo), dtype=bool)
     jindex = {c: k for k, c in enumerate(judged_names)}
