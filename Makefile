@@ -9,7 +9,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo-out
 
-.PHONY: demo test install clean bench
+.PHONY: demo test install clean bench golden
 
 install: $(STAMP)
 
@@ -28,6 +28,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# regenerate tests/golden/*.csv after a change that alters results on purpose (commit them with the change)
+golden: $(STAMP)
+	TSCDL_REGEN_GOLDEN=1 $(PY) -m pytest tests/test_golden.py -q
 
 bench: $(STAMP)
 	for f in benchmarks/*.py; do $(PY) $$f || exit 1; done
