@@ -1,17 +1,19 @@
 """Segmenters: one pipeline, interchangeable change-point models (Algorithm 1 end to end).
 
 ``Segmenter`` composes the stages — states (:mod:`states`), a change-point model (:mod:`changepoints`), the shared
-transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (:mod:`transitions.jackknife`) — and
-returns a :class:`SegmentationResult`. ``TSCDL`` is the paper's point estimate with scikit-learn-style flat
-parameters; ``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot. ``segment`` applies a
-fitted segmenter to new demonstrations without refitting (``tscdl segment``).
+transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (:mod:`transitions.jackknife`). It
+keeps the scikit-learn / ruptures estimator contract: explicit keyword parameters (one ``get_params``,
+:class:`tscdl_bayes.params.Parameterised`), ``fit(demos)`` returns ``self`` with the :class:`SegmentationResult` on
+``result_``, ``fit_predict(demos)`` returns the result, and ``predict(new_demos)`` segments demonstrations the fit
+has not seen, without refitting (``tscdl segment``). ``TSCDL`` is the paper's point estimate with flat parameters;
+``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot, with the defaults of the
+``bayes-dpgmm`` and ``slds`` presets. Presets build segmenters; segmenters never read presets.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import inspect
 import pickle
 import time
 from pathlib import Path
@@ -22,26 +24,17 @@ import numpy as np
 from tscdl_bayes.changepoints.base import ChangepointModel
 from tscdl_bayes.data.demo import DemoSet, Demonstration
 from tscdl_bayes.errors import InputError
-from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.params import Anything, Bool, Choice, Float, Int, Optional, Parameterised, Str
+from tscdl_bayes.result import PosteriorDraws, SegmentationResult
 from tscdl_bayes.states import build_states
 from tscdl_bayes.transitions.candidates import collect_candidates
 from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionClusterer
 from tscdl_bayes.transitions.jackknife import attach_windows, data_key, jackknife_windows, run_jackknife
 from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_stage
 
-__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted"]
+__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted", "posterior_draws"]
 
 FIT_FILE = "fit.pkl"
-
-
-def _params_of(obj: Any) -> dict[str, Any]:
-    if hasattr(obj, "get_params"):
-        try:
-            return {k: _params_of(v) if hasattr(v, "get_params") else v for k, v in obj.get_params().items()}
-        except TypeError:
-            pass
-    sig = inspect.signature(type(obj).__init__)
-    return {p: getattr(obj, p) for p in sig.parameters if p != "self" and hasattr(obj, p)}
 
 
 def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -> Any:
@@ -55,6 +48,41 @@ def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -
     return comp
 
 
+def posterior_draws(fitted: dict[str, Any], n_draws: int, seed: int = 0) -> PosteriorDraws:
+    """The joint draws of a fit as plain arrays (the result carries them; ``posterior.nc`` is written from them):
+    S draws of both mixtures' globals, each cluster's survival and coverage in each draw, and each reported
+    transition's frame in the draws that have it."""
+    S = int(n_draws)
+    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
+    cp, ts, stage, space = fitted["changepoints"], fitted["clusterer"], fitted["stage"], fitted["space"]
+    if hasattr(cp, "global_draws"):
+        variables.update(cp.global_draws(S, seed))
+    if hasattr(ts, "global_draws"):
+        for name, (arr, dims) in ts.global_draws(S, seed).items():
+            variables[f"ts_{name}"] = (arr, tuple(f"ts_{d}" for d in dims))
+    pr = stage.pruning
+    variables["cluster_survives"] = (pr.survives.astype(np.int8), ("cluster",))
+    variables["cluster_coverage"] = (pr.coverage.astype(float), ("cluster",))
+    times = np.full((S, len(stage.transitions)), np.nan)
+    for j, (draws, t) in enumerate(stage.event_draws):
+        times[draws, j] = t + 1.0
+    variables["transition_time"] = (times, ("transition_id",))
+    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
+    coords = {
+        "cluster": list(pr.clusters),
+        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
+        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
+    }
+    return PosteriorDraws(
+        variables=variables,
+        coords=coords,
+        states=np.vstack(space.states),
+        state_columns=list(space.columns),
+        state_demo=np.concatenate([[d] * len(s) for d, s in zip(space.ids, space.states)]),
+        state_frame=np.concatenate([np.arange(1, len(s) + 1) for s in space.states]),
+    )
+
+
 def _as_demoset(demos) -> DemoSet:
     if isinstance(demos, DemoSet):
         return demos
@@ -63,7 +91,7 @@ def _as_demoset(demos) -> DemoSet:
     return DemoSet(list(demos))
 
 
-class Segmenter:
+class Segmenter(Parameterised):
     """TSC with any change-point model and transition clusterer (explicit keywords, as scikit-learn).
 
     Parameters
@@ -92,6 +120,16 @@ class Segmenter:
     name : model name in reports (default: the change-point model's)
     progress : show progress bars (None: only on a terminal)
     """
+
+    param_specs = {
+        "changepoints": Anything(), "clusterer": Anything(), "modality": Choice("K", "Z", "K+Z"),
+        "standardize": Bool(), "rho": Float(ge=0, lt=1), "pruning_level": Choice("inner", "outer"),
+        "weights": Choice("auto", "equal", "skill", "duration"), "n_draws": Int(lo=1), "interval": Float(gt=0, lt=1),
+        "min_p": Float(ge=0, le=1), "event_method": Choice("kmeans", "dpgmm"), "min_gap": Int(lo=0),
+        "interval_pad": Int(lo=0), "fit_draws": Int(lo=0), "jackknife": Bool(),
+        "jackknife_method": Choice("dpgmm", "kmeans"), "alpha4": Float(gt=0), "random_state": Optional(Int(lo=0)),
+        "name": Optional(Str()), "progress": Optional(Bool()),
+    }
 
     def __init__(
         self,
@@ -139,19 +177,9 @@ class Segmenter:
         self.progress = progress
 
     # -- parameters -------------------------------------------------------------------------------------------------
-    def get_params(self) -> dict[str, Any]:
-        sig = inspect.signature(type(self).__init__)
-        if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-            sig = inspect.signature(Segmenter.__init__)
-        return {p: getattr(self, p) for p in sig.parameters if p != "self"}
-
     def settings(self) -> dict[str, Any]:
         """Every setting, components included, as plain data (what summary.json records)."""
-        out = {}
-        for k, v in self.get_params().items():
-            out[k] = {"class": type(v).__name__, **_params_of(v)} if hasattr(v, "__dict__") and not isinstance(
-                v, (str, int, float, bool)) else v
-        return out
+        return self.get_params(deep=True)
 
     @property
     def model_name(self) -> str:
@@ -163,15 +191,6 @@ class Segmenter:
             event_method=self.event_method, min_gap=self.min_gap, interval_pad=self.interval_pad,
             fit_draws=self.fit_draws,
         )
-
-    def _validate(self) -> None:
-        if not 0 < self.interval < 1:
-            raise InputError("interval", f"credible mass {self.interval} must be in (0, 1)", "use e.g. 0.9")
-        if int(self.n_draws) < 1:
-            raise InputError("n_draws", f"n_draws = {self.n_draws} must be at least 1")
-        if int(self.fit_draws) < 0:
-            raise InputError("fit_draws", f"fit_draws = {self.fit_draws} must be 0 (all draws) or more",
-                             "use e.g. 25")
 
     # -- fitting ------------------------------------------------------------------------------------------------------
     def _fit_core(self, demos: DemoSet) -> tuple[SegmentationResult, dict[str, Any]]:
@@ -208,12 +227,13 @@ class Segmenter:
                   "weights": weights}
         return result, fitted
 
-    def fit(self, demos, *, checkpoint_dir: str | Path | None = None) -> SegmentationResult:
-        """Segment ``demos`` (a DemoSet or a list of Demonstrations); returns the SegmentationResult.
+    def fit(self, demos, *, checkpoint_dir: str | Path | None = None) -> "Segmenter":
+        """Segment ``demos`` (a DemoSet or a list of Demonstrations); returns ``self``, the SegmentationResult is
+        ``self.result_``.
 
         With ``jackknife=True`` the leave-one-out runs are saved under ``checkpoint_dir`` as they finish.
         """
-        self._validate()
+        self.check_params()
         demos = _as_demoset(demos)
         start = time.perf_counter()
         result, fitted = self._fit_core(demos)
@@ -225,6 +245,8 @@ class Segmenter:
         self.survivors_ = {c.id for c in result.clusters if c.survives}
         self.columns_ = tuple(demos.columns)
         self.n_visual_ = demos.n_visual
+        if result.is_bayesian:
+            result.draws = posterior_draws(fitted, result.n_draws, seed=self.random_state or 0)
         if self.jackknife:
             if len(demos) < 3:
                 raise InputError(demos.root or "demos", f"the jackknife needs at least 3 demos, got {len(demos)}",
@@ -241,17 +263,21 @@ class Segmenter:
             result.timings["jackknife"] = time.perf_counter() - t
         result.timings["total"] = time.perf_counter() - start
         self.result_ = result
-        return result
+        return self
+
+    def fit_predict(self, demos, *, checkpoint_dir: str | Path | None = None) -> SegmentationResult:
+        """``fit(demos)`` and return its SegmentationResult."""
+        return self.fit(demos, checkpoint_dir=checkpoint_dir).result_
 
     # -- new demonstrations ------------------------------------------------------------------------------------------
-    def segment(self, demos) -> SegmentationResult:
-        """Apply the fitted model to demonstrations that were not in the fit (no refitting).
+    def predict(self, demos) -> SegmentationResult:
+        """Segment demonstrations that were not in the fit with the fitted model (no refitting).
 
         Regimes and transition probabilities come from the fitted change-point model; transition states are
         assigned to the fitted clusters and kept when that cluster survived pruning in the fit.
         """
         if not hasattr(self, "changepoints_"):
-            raise RuntimeError("segment() needs a fitted segmenter; call fit() first")
+            raise RuntimeError("predict() needs a fitted segmenter; call fit() first")
         demos = _as_demoset(demos)
         if "K" in self.modality and tuple(demos.columns) != self.columns_:
             fit_cols, new_cols = list(self.columns_), list(demos.columns)
@@ -331,6 +357,13 @@ class TSCDL(Segmenter):
     (``alpha1`` outer, ``alpha2`` inner, ``order``), pruned at ``rho``. Jackknife: ``jackknife``, ``alpha4``.
     """
 
+    param_specs = {
+        "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
+        "truncation": Int(lo=1), "alpha0": Float(gt=0), "covariance_type": Choice("full", "diag", "tied", "spherical"),
+        "dof_extra": Float(gt=-1), "cov_prior_scale": Float(gt=0), "reg_covar": Float(ge=0), "alpha1": Float(gt=0),
+        "alpha2": Float(gt=0), "ts_truncation": Int(lo=2), "order": Choice("kinematic-first", "visual-first"),
+    }
+
     def __init__(
         self,
         *,
@@ -382,30 +415,89 @@ class TSCDL(Segmenter):
         )
 
 
-class _PresetSegmenter(Segmenter):
-    """A Segmenter whose defaults are those of a preset in models/ (so Python and the CLI agree)."""
+class BayesianTSC(Segmenter):
+    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture: the
+    ``bayes-dpgmm`` preset (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to
+    the preset's ``BayesDPGMM`` / ``BayesNestedClusterer``; every other keyword is a Segmenter's."""
 
-    preset: str = ""
+    def __init__(
+        self,
+        *,
+        changepoints: ChangepointModel | None = None,
+        clusterer: TransitionClusterer | None = None,
+        modality: str = "K",
+        standardize: bool = True,
+        rho: float = 0.5,
+        pruning_level: str = "inner",
+        weights: str = "auto",
+        n_draws: int = 200,
+        interval: float = 0.9,
+        min_p: float = 0.05,
+        event_method: str = "kmeans",
+        min_gap: int = 3,
+        interval_pad: int = 1,
+        fit_draws: int = 25,
+        jackknife: bool = False,
+        jackknife_method: str = "dpgmm",
+        alpha4: float = 1.0,
+        random_state: int | None = 0,
+        name: str | None = "bayes-dpgmm",
+        progress: bool | None = None,
+    ):
+        from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
+        from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
 
-    def __init__(self, **params):
-        from tscdl_bayes.config import load_model
-
-        defaults = load_model(self.preset).build().get_params()
-        unknown = set(params) - set(defaults)
-        if unknown:
-            raise TypeError(f"{type(self).__name__} got unexpected parameters {sorted(unknown)}")
-        super().__init__(**{**defaults, **params})
-
-
-class BayesianTSC(_PresetSegmenter):
-    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture
-    (the ``bayes-dpgmm`` preset's settings; any Segmenter keyword overrides them)."""
-
-    preset = "bayes-dpgmm"
+        super().__init__(
+            changepoints=changepoints if changepoints is not None else BayesDPGMM(
+                window=3, window_mode="centred", basis="difference", truncation=10, alpha=1.0, covariance="lowrank",
+                rank=1, guide="normal", restarts=3),
+            clusterer=clusterer if clusterer is not None else BayesNestedClusterer(
+                order="kinematic-first", alpha1=1.0, alpha2=1.0, num_steps=600),
+            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
+            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
+            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
+        )
 
 
-class SLDSTSC(_PresetSegmenter):
-    """TSC with the explicit switching linear dynamical system as its change-point model (the ``slds`` preset's
-    settings; any Segmenter keyword overrides them)."""
+class SLDSTSC(Segmenter):
+    """TSC with the explicit switching linear dynamical system as its change-point model: the ``slds`` preset
+    (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the preset's ``SLDS`` /
+    ``PointNestedClusterer``; every other keyword is a Segmenter's."""
 
-    preset = "slds"
+    def __init__(
+        self,
+        *,
+        changepoints: ChangepointModel | None = None,
+        clusterer: TransitionClusterer | None = None,
+        modality: str = "K",
+        standardize: bool = True,
+        rho: float = 0.5,
+        pruning_level: str = "inner",
+        weights: str = "auto",
+        n_draws: int = 200,
+        interval: float = 0.9,
+        min_p: float = 0.05,
+        event_method: str = "kmeans",
+        min_gap: int = 3,
+        interval_pad: int = 0,
+        fit_draws: int = 25,
+        jackknife: bool = False,
+        jackknife_method: str = "dpgmm",
+        alpha4: float = 1.0,
+        random_state: int | None = 0,
+        name: str | None = "slds",
+        progress: bool | None = None,
+    ):
+        from tscdl_bayes.changepoints.slds import SLDS
+
+        super().__init__(
+            changepoints=changepoints if changepoints is not None else SLDS(
+                n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
+                restarts=3),
+            clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
+            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
+            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
+            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
+        )
