@@ -36,6 +36,7 @@ CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "slds": "tscdl_bayes.changepoints.slds:SLDS",
+    "activity": "tscdl_bayes.changepoints.activity:ActivityHSMM",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

@@ -39,6 +39,9 @@ class RegimePosterior:
         p(z(frames[j]) = k | data), averaged over draws of the globals.
     n_regimes : int
         K, the truncation (regimes are 0..K-1; not all need be used).
+    transition_states : list of (T_i, q) float arrays or None
+        What the transition-state stage clusters at a change after frame t, when the model describes a transition
+        by more than the state x(t) (e.g. the activity statistics before and after it); None: x(t), the paper's.
     """
 
     frames: list[np.ndarray]
@@ -48,6 +51,7 @@ class RegimePosterior:
     n_regimes: int
     marginals: list[np.ndarray] | None = None
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    transition_states: list[np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.frames)

@@ -30,6 +30,7 @@ from tscdl_bayes.fileio import atomic_file
 from tscdl_bayes.report.evaluate import evaluate
 from tscdl_bayes.report.plots import plot_segmentation
 from tscdl_bayes.result import SegmentationResult, _clean
+from tscdl_bayes.transitions.stage import over_segmentation_warning
 
 __all__ = ["write_outputs", "transitions_table", "frames_table"]
 
@@ -133,6 +134,10 @@ def write_outputs(
         "metrics": scores.get("overall", {}),
         "per_demo": per_demo,
         "settings": result.settings,
+        "transition_counts": (result.diagnostics.get("transitions") or {}).get("transition_counts"),
+        "over_segmentation_warning": over_segmentation_warning(
+            (result.diagnostics.get("transitions") or {}).get("transition_counts") or {},
+            len(result.surviving_clusters())),
         "diagnostics": result.diagnostics,
         "timings_s": result.timings,
         "run_time_s": (time.perf_counter() - started) if started is not None else result.timings.get("total"),
@@ -158,5 +163,13 @@ def describe_run(summary: dict[str, Any], out: Path) -> str:
     conv = (summary.get("diagnostics") or {}).get("changepoints", {}).get("converged")
     if conv is False:
         lines.append("  warning: the change-point fit did not converge (see summary.json diagnostics)")
+    counts = summary.get("transition_counts") or {}
+    if counts:
+        means = [c["mean"] for c in counts.values()]
+        lines.append(f"  transitions per demo: {np.mean(means):.1f} on average (posterior mean; per demo "
+                     f"{min(means):.1f}-{max(means):.1f}; intervals in summary.json transition_counts)")
+    warn = summary.get("over_segmentation_warning")
+    if warn:
+        lines.append(f"  warning: {warn}")
     lines.append(f"  wrote {', '.join(summary['files'])} to {out}")
     return "\n".join(lines)

@@ -53,7 +53,8 @@ def merge_close(frames: np.ndarray, min_gap: int) -> np.ndarray:
 
 
 def collect_candidates(posterior: RegimePosterior, space: StateSpace, min_gap: int = 0) -> Candidates:
-    """Every change point of every draw of every demo (merged within ``min_gap``), with its state x(t)."""
+    """Every change point of every draw of every demo (merged within ``min_gap``), with its state x(t) (or the
+    posterior's ``transition_states`` at t, when the model gives them)."""
     draws, demos, frames = [], [], []
     for i in range(posterior.n_demos):
         paths = posterior.paths[i]
@@ -73,16 +74,22 @@ def collect_candidates(posterior: RegimePosterior, space: StateSpace, min_gap: i
     frame = np.concatenate(frames).astype(int) if frames else np.zeros(0, int)
     order = np.lexsort((frame, demo, draw))
     draw, demo, frame = draw[order], demo[order], frame[order]
-    states = np.array([space.states[i][t] for i, t in zip(demo, frame)]).reshape(len(frame), space.dim)
     lengths = space.lengths
+    if posterior.transition_states is not None:  # the model's own description of a transition, clustered whole
+        source = posterior.transition_states
+        width = source[0].shape[1] if source else 0
+        kin_cols, vis_cols = slice(0, width), slice(width, width)
+    else:
+        source, width, kin_cols, vis_cols = space.states, space.dim, space.kin, space.vis
+    states = np.array([source[i][t] for i, t in zip(demo, frame)]).reshape(len(frame), width)
     rel = frame / np.maximum(lengths[demo] - 1, 1) if len(frame) else np.zeros(0)
     S = max(posterior.n_draws, 1)
     return Candidates(
         draw=draw,
         demo=demo,
         frame=frame,
-        kin=states[:, space.kin],
-        vis=states[:, space.vis],
+        kin=states[:, kin_cols],
+        vis=states[:, vis_cols],
         weight=np.full(len(frame), 1.0 / S),
         rel_time=rel,
         n_draws=S,

@@ -95,6 +95,32 @@ def _fit_rows(cand: Candidates, fit_draws: int) -> tuple[np.ndarray, int]:
     return np.flatnonzero(np.isin(cand.draw, keep)), len(keep)
 
 
+def transition_counts(cand: Candidates, keep: np.ndarray, ids: list[str], mass: float) -> dict[str, dict[str, float]]:
+    """Per demo, the number of transitions that survive pruning: its posterior mean and central ``mass`` interval
+    over the draws (one value for a point estimate). Over-segmentation shows here first."""
+    S = cand.n_draws
+    counts = np.zeros((S, len(ids)))
+    np.add.at(counts, (cand.draw[keep], cand.demo[keep]), 1.0)
+    out = {}
+    for i, d in enumerate(ids):
+        lo, hi = credible_interval(counts[:, i], mass) if S > 1 else (float(counts[0, i]), float(counts[0, i]))
+        out[d] = {"mean": float(counts[:, i].mean()), "lo": float(lo), "hi": float(hi)}
+    return out
+
+
+def over_segmentation_warning(counts: dict[str, dict[str, float]], n_surviving: int, factor: float = 3.0) -> str | None:
+    """One line when demos have many times more transitions than there are surviving transition-state clusters
+    (a regime model cutting an activity into its phases: every phase change recurs, and survives pruning)."""
+    if not counts:
+        return None
+    mean = float(np.mean([c["mean"] for c in counts.values()]))
+    if mean > factor * max(n_surviving, 1):
+        return (f"{mean:.1f} transitions per demo but only {n_surviving} surviving transition-state clusters: "
+                f"the model may be cutting activities into phases (over-segmentation); see transition_counts in "
+                f"summary.json, or try --model activity")
+    return None
+
+
 def summarise(
     cand: Candidates,
     labels: np.ndarray,
@@ -169,6 +195,7 @@ def summarise(
         "n_clusters": len(pr.clusters),
         "n_surviving": int(sum(c.survives for c in clusters)),
     }
+    diag["transition_counts"] = transition_counts(cand, keep, ids, settings.interval)
     if p_cluster:
         diag["p_cluster_mean"] = float(np.mean([p for v in p_cluster.values() for p in v]))
     if clusterer is not None and hasattr(clusterer, "diagnostics_"):

@@ -1,0 +1,156 @@
+"""Real recorded signals: the models beside change-point peers, on the same demo folders, in one run.
+
+Tasks (``benchmarks/_real_data.py``): smartwatch inertial recordings of shoulder exercises (6 channels, 10 Hz; a
+4-step task of 15 s per step, and long recordings of all 7 whole exercise sets) and the JapaneseVowels utterances
+(12 channels; one step per speaker). Each task is written as a demo folder, loaded back, and every method runs on
+that folder's kinematics:
+
+- the package's presets (``--models``; not told the number of transitions);
+- ruptures ``Pelt(model="rbf")`` with a BIC-like penalty ``pen = d log n`` (d channels, n frames; not tuned on
+  labels), one fit per demo;
+- ruptures ``KernelCPD(kernel="rbf")`` **told the true number of transitions** of each demo: an upper reference;
+- hmmlearn ``GaussianHMM`` (diagonal covariances) fitted on all demos of the task, told the number of distinct
+  steps; its Viterbi path's changes are its transitions.
+
+Per method: boundary F1 within +-tol frames (0.3 s at 10 Hz), frame NMI of the implied segments, and the predicted
+and true numbers of transitions (all from :mod:`tscdl_bayes.metrics`, as ``summary.json`` computes them). Defaults
+are chosen on the ``tune`` tasks only; ``--split report`` (the default) runs the others, whose figures the README
+publishes.
+
+    python benchmarks/real_signals.py [--split report|tune|all] [--models activity,bayes-dpgmm] [--tasks a,b]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _real_data import TASKS, build_task  # noqa: E402
+
+from tscdl_bayes import metrics  # noqa: E402
+from tscdl_bayes.config import load_model  # noqa: E402
+from tscdl_bayes.data.folder import write_demo_folder  # noqa: E402
+from tscdl_bayes.data.load import load_demos  # noqa: E402
+
+
+def _standardised(demos) -> list[np.ndarray]:
+    """Every demo's kinematics z-scored with the task's pooled mean and sd (what the presets do, too)."""
+    allx = np.concatenate([d.kinematics for d in demos])
+    mu, sd = allx.mean(0), allx.std(0)
+    sd[sd == 0] = 1.0
+    return [(d.kinematics - mu) / sd for d in demos]
+
+
+def pelt(demos, task):
+    import ruptures as rpt
+
+    out = []
+    for x in _standardised(demos):
+        n, d = x.shape
+        algo = rpt.Pelt(model="rbf", min_size=task.min_size, jump=max(1, task.min_size // 2)).fit(x)
+        out.append(np.array(algo.predict(pen=d * np.log(n)))[:-1] - 1)
+    return out
+
+
+def kernel_told(demos, task):
+    import ruptures as rpt
+
+    out = []
+    for x, demo in zip(_standardised(demos), demos):
+        k = len(demo.label_boundaries())
+        algo = rpt.KernelCPD(kernel="rbf", min_size=task.min_size).fit(x)
+        out.append(np.array(algo.predict(n_bkps=k))[:-1] - 1 if k else np.zeros(0, int))
+    return out
+
+
+def gaussian_hmm(demos, task, seed=0):
+    from hmmlearn.hmm import GaussianHMM
+
+    xs = _standardised(demos)
+    n_steps = len({lab for d in demos for lab in d.labels if lab is not None})
+    model = GaussianHMM(n_components=n_steps, covariance_type="diag", n_iter=100, random_state=seed)
+    model.fit(np.concatenate(xs), [len(x) for x in xs])
+    out = []
+    for x in xs:
+        z = model.predict(x)
+        out.append(np.flatnonzero(z[:-1] != z[1:]))
+    return out
+
+
+PEERS = {"pelt-rbf": pelt, "kernelcpd-told-count": kernel_told, "gaussian-hmm": gaussian_hmm}
+
+
+def run_preset(name, demos, seed=0):
+    seg = load_model(name).build(random_state=seed, progress=False)
+    seg.fit(demos)
+    result = seg.result_
+    frames = result.predicted_frames(0.5)
+    counts = result.diagnostics.get("transition_counts") if isinstance(result.diagnostics, dict) else None
+    return [np.asarray(frames[d], dtype=int) for d in demos.ids], counts
+
+
+def score(demos, preds, tol):
+    true = [d.label_boundaries() for d in demos]
+    f1 = metrics.boundary_scores_many(true, preds, tol).f1
+    segs = [metrics.segments_from_transitions(p, d.n_frames).astype(str) for p, d in zip(preds, demos)]
+    nmi = metrics.frame_nmi([d.labels for d in demos], segs)
+    return {"f1": f1, "nmi": nmi, "n_pred": int(sum(len(p) for p in preds)), "n_true": int(sum(len(t) for t in true))}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--split", choices=("report", "tune", "all"), default="report")
+    ap.add_argument("--models", default="activity,bayes-dpgmm,tscdl-point,arhmm")
+    ap.add_argument("--tasks", default=None, help="comma-separated task names (default: all of the split)")
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    names = args.tasks.split(",") if args.tasks else [n for n, t in TASKS.items() if args.split in ("all", t.split)]
+    models = [m for m in args.models.split(",") if m]
+    rows = []
+    print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'pred/true':>10s} {'s':>7s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            task = TASKS[name]
+            folder = write_demo_folder(build_task(name), Path(tmp) / name)
+            demos = load_demos(folder)
+            methods = [(m, None) for m in models] + ([] if args.no_peers else list(PEERS.items()))
+            for method, peer in methods:
+                t0 = time.perf_counter()
+                try:
+                    if peer is None:
+                        preds, _ = run_preset(method, demos, args.seed)
+                    else:
+                        preds = peer(demos, task)
+                except Exception as exc:  # a peer or model failing is a figure too
+                    print(f"{name:22s} {method:22s} failed: {type(exc).__name__}: {exc}")
+                    continue
+                s = score(demos, preds, task.tol)
+                s.update(task=name, method=method, seconds=time.perf_counter() - t0)
+                rows.append(s)
+                print(f"{name:22s} {method:22s} {s['f1']:5.2f} {s['nmi']:5.2f} {s['n_pred']:5d}/{s['n_true']:<4d} "
+                      f"{s['seconds']:7.1f}", flush=True)
+    # the issue's bar: the best Bayesian preset vs KernelCPD told the count, per task
+    print("\nper task: method vs kernelcpd-told-count (F1, NMI; count ratio)")
+    for name in names:
+        ref = next((r for r in rows if r["task"] == name and r["method"] == "kernelcpd-told-count"), None)
+        for r in (r for r in rows if r["task"] == name and r["method"] in models):
+            if ref:
+                ok = r["f1"] >= ref["f1"] and r["nmi"] >= ref["nmi"] and r["n_pred"] <= 1.5 * r["n_true"] and \
+                    r["n_pred"] >= r["n_true"] / 1.5
+                print(f"  {name:22s} {r['method']:14s} F1 {r['f1']:.2f} vs {ref['f1']:.2f}, NMI {r['nmi']:.2f} vs "
+                      f"{ref['nmi']:.2f}, count x{r['n_pred'] / max(r['n_true'], 1):.2f}  {'meets' if ok else 'below'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

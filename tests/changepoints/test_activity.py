@@ -1,0 +1,107 @@
+"""Activity regimes: context statistics, a minimum-duration chain, exact path draws, joint draws."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tscdl_bayes.changepoints.activity import ActivityHSMM
+from tscdl_bayes.config import load_model
+from tscdl_bayes.context import context_features, dominant_period
+from tscdl_bayes.data.demo import DemoSet, Demonstration
+from tscdl_bayes.data.load import load_demos
+from tscdl_bayes.metrics import boundary_scores_many
+from tscdl_bayes.states import build_states
+
+FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "watch"
+
+
+def periodic_task(n_demos=3, seed=0):
+    """Each demo: three activities of 80 frames, each a fast oscillation (period 6, 9, 4 frames) of its own
+    amplitude on 3 channels, plus noise: a single-step model splits every one into phases."""
+    rng = np.random.default_rng(seed)
+    specs = [(6, 1.0, 0.0), (9, 2.5, 1.0), (4, 0.6, -1.0)]
+    demos = []
+    for i in range(n_demos):
+        parts, labels = [], []
+        for a, (period, amp, offset) in enumerate(specs):
+            n = 80 + int(rng.integers(-10, 11))
+            t = np.arange(n)
+            phase = rng.uniform(0, 2 * np.pi, size=3)
+            x = offset + amp * np.sin(2 * np.pi * t[:, None] / period + phase) + 0.2 * rng.standard_normal((n, 3))
+            parts.append(x)
+            labels += [f"a{a}"] * n
+        demos.append(Demonstration(id=f"d{i}", kinematics=np.concatenate(parts), columns=("x", "y", "z"),
+                                   labels=np.array(labels, dtype=object)))
+    return DemoSet(demos)
+
+
+def test_context_features_and_the_period_of_a_repeating_signal():
+    t = np.arange(400)
+    x = np.stack([np.sin(2 * np.pi * t / 8), np.cos(2 * np.pi * t / 8)], 1)
+    assert dominant_period([x]) == pytest.approx(8, abs=1)
+    f = context_features(x, 8)
+    assert f.shape == (400, 6)
+    assert np.all(np.isfinite(f))
+    # over whole periods the moving mean is ~0 and the log sd ~log(1/sqrt(2)) in the middle of the signal
+    assert np.abs(f[50:350, :2]).max() < 0.05
+    np.testing.assert_allclose(f[50:350, 2:4], np.log(np.sqrt(0.5)), atol=0.05)
+    assert dominant_period([np.cumsum(np.ones((50, 2)), 0)]) is None  # a ramp does not repeat
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    demos = periodic_task()
+    space = build_states(demos, "K")
+    model = ActivityHSMM(max_regimes=5, random_state=0).fit(space)
+    return demos, space, model
+
+
+def test_recovers_sustained_oscillating_activities_without_splitting_them(fitted):
+    demos, space, model = fitted
+    assert model.n_regimes_ == 3
+    post = model.posterior(space, n_draws=20, seed=0)
+    true = [d.label_boundaries() for d in demos]
+    for s in range(3):
+        pred = [post.change_points(i, s) for i in range(len(demos))]
+        assert [len(p) for p in pred] == [2] * len(demos)
+        assert boundary_scores_many(true, pred, 3).f1 >= 0.8
+    assert model.diagnostics_["context_width"] >= 4  # at least one repetition period
+    # p_transition sums (over frames) to the expected number of changes
+    for i in range(len(demos)):
+        assert post.p_transition[i].sum() == pytest.approx(2.0, abs=0.2)
+
+
+def test_same_seed_same_draws_and_global_draws_are_the_paths_draws(fitted):
+    _, space, model = fitted
+    a = model.posterior(space, n_draws=5, seed=3)
+    b = model.posterior(space, n_draws=5, seed=3)
+    for pa, pb in zip(a.paths, b.paths):
+        np.testing.assert_array_equal(pa, pb)
+    g1 = model.global_draws(5, seed=3)
+    g2 = model.global_draws(3, seed=3)  # draw s is the same draw whatever the number of draws
+    np.testing.assert_array_equal(g1["regime_mean"][0][:3], g2["regime_mean"][0])
+    assert np.all(g1["dwell_time"][0] >= model.duration_)
+
+
+def test_bad_regime_range_is_a_named_error():
+    from tscdl_bayes.errors import InputError
+
+    demos = periodic_task(n_demos=2)
+    with pytest.raises(InputError, match="min_regimes"):
+        ActivityHSMM(min_regimes=5, max_regimes=3).fit(build_states(demos, "K"))
+
+
+@pytest.mark.slow
+def test_real_recording_fixture_count_within_twice_the_truth():
+    """Benchmark-style check on real smartwatch recordings (tests/fixtures/watch/README.md): the activity preset,
+    not told the count, predicts between half and twice the true number of transitions."""
+    demos = load_demos(FIXTURE)
+    seg = load_model("activity").build(random_state=0, progress=False, n_draws=40)
+    seg.fit(demos)
+    pred = seg.result_.predicted_frames(0.5)
+    n_pred = sum(len(pred[d]) for d in demos.ids)
+    n_true = sum(len(d.label_boundaries()) for d in demos)
+    assert n_true / 2 <= n_pred <= 2 * n_true

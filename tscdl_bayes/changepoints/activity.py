@@ -1,0 +1,396 @@
+"""Activity regimes: a Bayesian semi-Markov chain over context statistics, inference exact in the regimes.
+
+The paper's regimes are local linear dynamics; on real recordings an activity repeats a fast motion, and a model of
+single steps cuts every repetition into phases (the real-signal issue). This model makes a regime a *sustained
+activity*:
+
+1. **Context statistics** (:mod:`tscdl_bayes.context`): per state dimension, the moving mean, log sd and log mean
+   |step| over a centred window of ``width`` frames — by default ``context_periods`` repetition periods, read off
+   the data's autocorrelation — standardised and reduced to their principal axes (``variance`` kept).
+2. **Regimes** k = 1..K with Gaussian emissions y(t) ~ N(mu_k, Lambda_k^-1) (full covariance), Normal-Wishart priors.
+3. **A semi-Markov chain** with a minimum duration (``min_duration``, default the context width) and a geometric
+   tail, by state expansion (:mod:`tscdl_bayes.inference.hsmm`): a_k ~ Beta(stay_a, stay_b) the tail's stay
+   probability, B[k, .] ~ Dir(exit_conc) the next regime, pi ~ Dir(init_conc) the first.
+4. **Tempering.** Neighbouring context windows overlap by width - 1 frames, so each frame's evidence enters about
+   ``width`` times; the likelihood is raised to the power 1 / width (``power = 0``: that value) in the fit, in the
+   model choice and in every posterior draw alike.
+
+Inference: mean-field variational Bayes, q(z) q(theta), where q(z) is the *exact* posterior of the expanded chain
+given the expected log parameters (forward-backward) and q(theta) is conjugate (Bishop 2006, 10.2; Beal 2003 for
+HMMs). K is chosen by the evidence lower bound over ``min_regimes..max_regimes``, each started from k-means on the
+statistics (``restarts`` seeds). Posterior: S joint draws — theta_s ~ q(theta), then one regime path z_s ~ p(z | y,
+theta_s) by forward filtering backward sampling — and per-frame P(regime changes after t) averaged exactly over the
+draws (the same draws :meth:`global_draws` exports, for the same seed).
+
+Frame convention: regime z(t) belongs to frame t (frames 0..T-1), so a change between t and t+1 has transition state
+x(t), the last frame before the regime changes (paper Section III-A).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.special import digamma, logsumexp
+
+from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.context import context_features, context_width
+from tscdl_bayes.inference.conjugate import (
+    NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
+)
+from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
+from tscdl_bayes.states import StateSpace
+
+__all__ = ["ActivityHSMM"]
+
+
+def _off_diagonal(M: np.ndarray) -> np.ndarray:
+    """(..., K, K) -> (..., K, K-1): each row without its diagonal entry."""
+    K = M.shape[-1]
+    mask = ~np.eye(K, dtype=bool)
+    return M[..., mask].reshape(M.shape[:-2] + (K, K - 1))
+
+
+def _with_diagonal(M: np.ndarray, fill: float) -> np.ndarray:
+    """(..., K, K-1) -> (..., K, K) with ``fill`` on the diagonal."""
+    K = M.shape[-2]
+    out = np.full(M.shape[:-2] + (K, K), fill, dtype=float)
+    out[..., ~np.eye(K, dtype=bool)] = M.reshape(M.shape[:-2] + (K * (K - 1),))
+    return out
+
+
+class ActivityHSMM(ChangepointModel):
+    """Bayesian semi-Markov regimes over context statistics (module docstring).
+
+    Parameters
+    ----------
+    context : width of the context window in frames (0: ``context_periods`` repetition periods of the data)
+    context_periods : the automatic width in repetition periods
+    min_duration : shortest regime in frames (0: the context width)
+    variance : fraction of the statistics' variance kept on principal axes
+    min_regimes, max_regimes : the range of K searched by the evidence bound
+    prior_scale : prior sd of the statistics within a regime (standardised units)
+    prior_dof : Wishart degrees of freedom beyond the dimension
+    stay_a, stay_b : Beta prior of the tail's stay probability
+    exit_conc, init_conc : Dirichlet concentrations of the next and first regimes
+    power : likelihood power (0: 1 / context width; 1: untempered)
+    max_iter, tol : variational iterations per fit and the relative bound change that stops them
+    restarts : k-means starts per K
+    frame_shrinkage : added to the diagonal of each regime's single-frame covariance (standardised units)
+    frame_power : power of the single-frame likelihood that places each change on its frame
+    random_state : seed of the fit
+    """
+
+    name = "activity"
+
+    def __init__(
+        self,
+        *,
+        context: int = 0,
+        context_periods: float = 1.0,
+        min_duration: int = 0,
+        variance: float = 0.99,
+        min_regimes: int = 2,
+        max_regimes: int = 8,
+        prior_scale: float = 0.5,
+        prior_dof: float = 2.0,
+        stay_a: float = 1.0,
+        stay_b: float = 1.0,
+        exit_conc: float = 1.0,
+        init_conc: float = 1.0,
+        power: float = 0.0,
+        max_iter: int = 40,
+        tol: float = 1e-5,
+        restarts: int = 1,
+        frame_shrinkage: float = 0.05,
+        frame_power: float = 1.0,
+        progress: bool | None = None,
+        random_state: int | None = 0,
+    ):
+        self.context = context
+        self.context_periods = context_periods
+        self.min_duration = min_duration
+        self.variance = variance
+        self.min_regimes = min_regimes
+        self.max_regimes = max_regimes
+        self.prior_scale = prior_scale
+        self.prior_dof = prior_dof
+        self.stay_a = stay_a
+        self.stay_b = stay_b
+        self.exit_conc = exit_conc
+        self.init_conc = init_conc
+        self.power = power
+        self.max_iter = max_iter
+        self.tol = tol
+        self.restarts = restarts
+        self.frame_shrinkage = frame_shrinkage
+        self.frame_power = frame_power
+        self.progress = progress
+        self.random_state = random_state
+
+    # -- statistics ---------------------------------------------------------------------------------------------------
+    def _statistics(self, space: StateSpace) -> list[np.ndarray]:
+        raw = [context_features(x, self.width_) for x in space.states]
+        return [((r - self.stat_mean_) / self.stat_scale_) @ self.axes_ for r in raw]
+
+    def _fit_statistics(self, space: StateSpace) -> list[np.ndarray]:
+        self.width_ = context_width(space.states, self.context, self.context_periods)
+        raw = np.concatenate([context_features(x, self.width_) for x in space.states])
+        self.stat_mean_ = raw.mean(0)
+        sd = raw.std(0)
+        self.stat_scale_ = np.where(sd > 1e-8, sd, 1.0)
+        z = (raw - self.stat_mean_) / self.stat_scale_
+        u, s, vt = np.linalg.svd(z - z.mean(0), full_matrices=False)
+        var = s**2 / max((s**2).sum(), 1e-300)
+        keep = int(np.searchsorted(np.cumsum(var), self.variance) + 1)
+        keep = max(1, min(keep, len(s)))
+        # whitened principal axes: unit variance on each kept axis
+        self.axes_ = vt[:keep].T / np.maximum(s[:keep] / np.sqrt(len(z)), 1e-8)
+        return self._statistics(space)
+
+    # -- the variational fit ------------------------------------------------------------------------------------------
+    def _prior(self, K: int, p: int) -> NormalWishart:
+        nu = p + self.prior_dof
+        W = np.eye(p) / (nu * self.prior_scale**2)  # E[Lambda] = nu W = I / prior_scale^2
+        return NormalWishart(np.zeros((K, p)), np.full(K, 0.01), np.repeat(W[None], K, 0), np.full(K, nu))
+
+    def _expected_chain(self, q):
+        qa, qb, qB, qpi = q["stay"][0], q["stay"][1], q["exit"], q["init"]
+        ea = digamma(qa) - digamma(qa + qb)
+        e1a = digamma(qb) - digamma(qa + qb)
+        eB = _with_diagonal(digamma(qB) - digamma(qB.sum(-1, keepdims=True)), -np.inf)
+        epi = digamma(qpi) - digamma(qpi.sum())
+        return epi, ea, e1a, eB
+
+    def _fit_k(self, Y: list[np.ndarray], K: int, seed: int):
+        from sklearn.cluster import KMeans
+
+        X = np.concatenate(Y)
+        n, p = X.shape
+        lengths = np.array([len(y) for y in Y])
+        B, T, D = len(Y), int(lengths.max()), self.duration_
+        prior = self._prior(K, p)
+        labels = KMeans(K, n_init=3, random_state=seed).fit_predict(X)
+        R = np.eye(K)[labels]
+        tau = self.power_
+        q = {"stay": (np.full(K, self.stay_a + 50.0), np.full(K, self.stay_b + 1.0)),
+             "exit": np.full((K, K - 1), self.exit_conc), "init": np.full(K, self.init_conc / K)}
+        bound, history, converged = -np.inf, [], False
+        offsets = np.concatenate([[0], np.cumsum(lengths)])
+        for _ in range(int(self.max_iter)):
+            nw = nw_posterior(prior, X, R, tau)
+            ll = tau * nw_expected_loglik(nw, X)
+            pad = np.zeros((B, T, K))
+            for i in range(B):
+                pad[i, : lengths[i]] = ll[offsets[i]:offsets[i + 1]]
+            epi, ea, e1a, eB = self._expected_chain(q)
+            post = hsmm_smoother(np.broadcast_to(epi, (B, K)), np.broadcast_to(ea, (B, K)),
+                                 np.broadcast_to(e1a, (B, K)), np.broadcast_to(eB, (B, K, K)), pad, lengths, D)
+            kl = (nw_kl(nw, prior).sum() + beta_kl(*q["stay"], self.stay_a, self.stay_b).sum()
+                  + dirichlet_kl(q["exit"], np.full((K, K - 1), self.exit_conc)).sum()
+                  + dirichlet_kl(q["init"], np.full(K, self.init_conc / K)))
+            new = float(post.log_marginal.sum() - kl)
+            history.append(new)
+            R = np.concatenate([post.occupancy[i, : lengths[i]] for i in range(B)])
+            q = {"stay": (self.stay_a + post.stays.sum(0), self.stay_b + post.exits.sum((0, 2))),
+                 "exit": self.exit_conc + _off_diagonal(post.exits.sum(0)),
+                 "init": self.init_conc / K + post.first.sum(0)}
+            if np.isfinite(bound) and abs(new - bound) <= self.tol * abs(bound):
+                converged = True
+                bound = new
+                break
+            bound = new
+        q["nw"] = nw_posterior(prior, X, R, tau)
+        q["R"] = R
+        return bound, q, history, converged
+
+    def fit(self, space: StateSpace) -> "ActivityHSMM":
+        from tscdl_bayes.errors import InputError
+
+        if not (2 <= self.min_regimes <= self.max_regimes):
+            raise InputError("changepoints.min_regimes", f"min_regimes {self.min_regimes} and max_regimes "
+                             f"{self.max_regimes} must satisfy 2 <= min <= max", "e.g. min_regimes = 2, max_regimes = 8")
+        start = time.perf_counter()
+        self.dim_ = space.dim
+        Y = self._fit_statistics(space)
+        self.duration_ = int(self.min_duration) if self.min_duration > 0 else int(self.width_)
+        self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
+        self.power_ = 1.0 / self.width_ if self.power <= 0 else float(self.power)
+        rng = np.random.default_rng(self.random_state)
+        fits, bounds = {}, {}
+        for K in range(int(self.min_regimes), int(self.max_regimes) + 1):
+            best = None
+            for _ in range(max(1, int(self.restarts))):
+                out = self._fit_k(Y, K, int(rng.integers(2**31)))
+                if best is None or out[0] > best[0]:
+                    best = out
+            fits[K], bounds[K] = best, best[0]
+        K = max(bounds, key=bounds.get)
+        bound, self.q_, history, converged = fits[K]
+        self.n_regimes_ = K
+        self._fit_frames(space, self.q_.pop("R"))
+        self.diagnostics_ = {
+            "inference": "vb",
+            "context_width": int(self.width_),
+            "min_duration": int(self.duration_),
+            "power": float(self.power_),
+            "statistics_dims": int(self.axes_.shape[1]),
+            "elbo_by_k": {int(k): float(v) for k, v in bounds.items()},
+            "n_regimes": int(K),
+            "elbo": [history],
+            "final_elbo": [float(bound)],
+            "converged": bool(converged),
+            "steps": len(history),
+            "seconds": time.perf_counter() - start,
+        }
+        return self
+
+    def _fit_frames(self, space: StateSpace, R: np.ndarray) -> None:
+        """Per-regime Gaussians of the single frames x(t), weighted by the regime posterior: they place each change
+        on its frame (the statistics only place it to within the context window)."""
+        X = np.concatenate(space.states)
+        d = X.shape[1]
+        Nk = R.sum(0) + 1e-9
+        mean = (R.T @ X) / Nk[:, None]
+        diff = X[None] - mean[:, None]
+        cov = np.einsum("kn,kni,knj->kij", R.T, diff, diff) / Nk[:, None, None]
+        cov = cov + self.frame_shrinkage * np.eye(d)[None]
+        self.frame_mean_ = mean
+        self.frame_prec_ = np.linalg.inv(cov)
+        self.frame_logdet_ = np.linalg.slogdet(self.frame_prec_)[1]
+
+    def _frame_loglik(self, x: np.ndarray) -> np.ndarray:
+        diff = x[:, None, :] - self.frame_mean_[None]
+        maha = np.einsum("nki,kij,nkj->nk", diff, self.frame_prec_, diff)
+        return self.frame_power * (0.5 * self.frame_logdet_[None] - 0.5 * maha)
+
+    def _refine(self, path: np.ndarray, cum: np.ndarray, rng: np.random.Generator, p_acc: np.ndarray) -> np.ndarray:
+        """Move each change of a sampled path to a frame drawn from its exact local posterior: the change k -> j
+        lies after frame tau with probability proportional to prod_{t<=tau} N_k(x_t) prod_{t>tau} N_j(x_t), tau within
+        the context width of the sampled change and between its neighbours. Adds those probabilities to
+        ``p_acc`` (P(change after t), summed over draws)."""
+        n = len(path)
+        change = np.flatnonzero(path[:-1] != path[1:])
+        if len(change) == 0:
+            return path
+        out = path.copy()
+        h = int(self.width_)
+        bounds = np.concatenate([[-1], change, [n - 1]])
+        for c_i, c in enumerate(change):
+            k, j = path[c], path[c + 1]
+            lo = max(c - h, (bounds[c_i] + c) // 2 + 1, 0)
+            hi = min(c + h, (c + bounds[c_i + 2]) // 2, n - 2)
+            taus = np.arange(lo, hi + 1)
+            # log p = sum_{t<=tau} l_k(t) + sum_{t>tau} l_j(t) = const + C_k(tau) - C_j(tau)
+            score = cum[taus + 1, k] - cum[taus + 1, j]
+            prob = np.exp(score - score.max())
+            prob /= prob.sum()
+            p_acc[taus] += prob
+            tau = taus[min(int((np.cumsum(prob) < rng.random()).sum()), len(taus) - 1)]
+            out[lo : tau + 1] = k
+            out[tau + 1 : hi + 2] = j
+        return out
+
+    # -- the globals --------------------------------------------------------------------------------------------------
+    def _check_fitted(self):
+        if not hasattr(self, "q_"):
+            raise RuntimeError("ActivityHSMM is not fitted: call fit(space) first")
+
+    def _draw_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
+        """Joint draws theta_s ~ q(theta); draw s uses its own stream SeedSequence([seed, s]), so the same s is
+        the same draw here and in :meth:`global_draws`."""
+        self._check_fitted()
+        q, out = self.q_, []
+        base = 0 if seed is None else int(seed)
+        for s in range(int(n_draws)):
+            rng = np.random.default_rng(np.random.SeedSequence([base, s]))
+            mu, lam = nw_sample(q["nw"], rng)
+            a = rng.beta(*q["stay"])
+            Bm = np.stack([rng.dirichlet(row) for row in q["exit"]])
+            pi = rng.dirichlet(q["init"])
+            out.append({"mu": mu, "lam": lam, "stay": a, "exit": Bm, "init": pi})
+        return out
+
+    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        """For the ArviZ export: regime means of the statistics, tail stay probability, expected dwell in frames
+        (min_duration + a / (1 - a)), next-regime probabilities and first-regime weights, per draw."""
+        g = self._draw_globals(n_draws, seed)
+        stay = np.stack([d["stay"] for d in g])
+        return {
+            "regime_mean": (np.stack([d["mu"] for d in g]), ("regime", "statistic")),
+            "stay": (stay, ("regime",)),
+            "dwell_time": (self.duration_ + stay / np.maximum(1 - stay, 1e-12), ("regime",)),
+            "next_regime": (np.stack([_with_diagonal(d["exit"], 0.0) for d in g]), ("regime", "regime_to")),
+            "first_regime": (np.stack([d["init"] for d in g]), ("regime",)),
+        }
+
+    # -- the posterior over regime paths ------------------------------------------------------------------------------
+    def _loglik(self, mu, lam, Y: np.ndarray) -> np.ndarray:
+        """tempered log N(y_t | mu_k, lam_k^-1): (n, K)."""
+        p = Y.shape[1]
+        _, logdet = np.linalg.slogdet(lam)
+        diff = Y[:, None, :] - mu[None]
+        maha = np.einsum("nki,kij,nkj->nk", diff, lam, diff)
+        return self.power_ * (0.5 * logdet[None] - 0.5 * p * np.log(2 * np.pi) - 0.5 * maha)
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        self._check_fitted()
+        if space.dim != self.dim_:
+            raise ValueError(f"the model was fitted on {self.dim_}-d states, these are {space.dim}-d")
+        Y = self._statistics(space)
+        lengths = np.array([len(y) for y in Y])
+        Bn, T, K, D = len(Y), int(lengths.max()), self.n_regimes_, self.duration_
+        S = max(1, int(n_draws))
+        draws = self._draw_globals(S, seed)
+        sample_rng = np.random.default_rng(np.random.SeedSequence([0 if seed is None else int(seed), S, 1]))
+        chunk = max(1, int(2e7 // max(1, Bn * T * K * D)))
+        occupancy = np.zeros((Bn, T, K))
+        paths = np.zeros((S, Bn, T), dtype=np.int64)
+        for lo in range(0, S, chunk):
+            part = draws[lo : lo + chunk]
+            n = len(part)
+            ll = np.zeros((n, Bn, T, K))
+            for j, g in enumerate(part):
+                for i, y in enumerate(Y):
+                    ll[j, i, : lengths[i]] = self._loglik(g["mu"], g["lam"], y)
+            with np.errstate(divide="ignore"):
+                lp = np.stack([np.log(g["init"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
+                la = np.stack([np.log(g["stay"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
+                l1 = np.stack([np.log1p(-g["stay"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
+                lB = np.stack([np.log(_with_diagonal(g["exit"], 0.0)) for g in part])[:, None].repeat(Bn, 1)
+            lB = lB.reshape(n * Bn, K, K)
+            ll = ll.reshape(n * Bn, T, K)
+            lens = np.tile(lengths, n)
+            post = hsmm_smoother(lp, la, l1, lB, ll, lens, D)
+            occupancy += post.occupancy.reshape(n, Bn, T, K).sum(0)
+            paths[lo : lo + n] = hsmm_sample(lp, la, l1, lB, ll, lens, D, sample_rng).reshape(n, Bn, T)
+        occupancy /= S
+        # each change placed on its frame by the single-frame regimes (``_refine``)
+        entry = np.zeros((Bn, T))
+        for i, y in enumerate(Y):
+            n = lengths[i]
+            lf = self._frame_loglik(space.states[i])
+            cum = np.concatenate([np.zeros((1, K)), np.cumsum(lf, axis=0)])
+            for s_ in range(S):
+                paths[s_, i, :n] = self._refine(paths[s_, i, :n], cum, sample_rng, entry[i])
+        entry /= S
+        frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
+        for i, n in enumerate(lengths):
+            frames.append(np.arange(n))
+            out_paths.append(paths[:, i, :n])
+            p_trans.append(np.clip(entry[i, : n - 1], 0.0, 1.0))
+            map_path.append(occupancy[i, :n].argmax(1))
+            marginals.append(occupancy[i, :n])
+        return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path, n_regimes=K,
+                               marginals=marginals, diagnostics={"model": self.name, "n_draws": S},
+                               transition_states=[self._around(y) for y in Y])
+
+    def _around(self, Y: np.ndarray) -> np.ndarray:
+        """A transition after frame t, described by the activity before and after it: the statistics of the
+        context windows that end at t and that start at t + 1, side by side (T, 2p)."""
+        h = int(self.width_) // 2
+        n = len(Y)
+        t = np.arange(n)
+        before = Y[np.clip(t - h, 0, n - 1)]
+        after = Y[np.clip(t + 1 + h, 0, n - 1)]
+        return np.concatenate([before, after], axis=1)
