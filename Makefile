@@ -29,8 +29,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
-bench: $(STAMP)
-	for f in benchmarks/*.py; do $(PY) $$f || exit 1; done
+BENCH_STAMP := $(VENV)/.bench-installed
+
+$(BENCH_STAMP): pyproject.toml | $(STAMP)
+	$(PY) -m pip install --quiet -e ".[dev,bench]"
+	$(PY) -m pip install --quiet --no-deps "aeon==1.6.0" "seglearn==1.2.5"
+	touch $(BENCH_STAMP)
+
+bench: $(STAMP) $(BENCH_STAMP)
+	for f in benchmarks/[a-z]*.py; do $(PY) $$f || exit 1; done
 
 clean:
 	rm -rf $(DEMO_OUT) .pytest_cache

@@ -73,7 +73,7 @@ def dominant_period(states: list[np.ndarray], max_lag: int | None = None) -> flo
     return float(np.median(periods)) if periods else None
 
 
-def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0, fallback: int = 5,
+def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0, fallback: int = 3,
                   largest: int = 60) -> int:
     """``width`` when it is positive, else ``periods`` repetition periods (:func:`dominant_period`), at least 3 and at
     most ``largest`` frames (``fallback`` when the signals do not repeat)."""

@@ -8,7 +8,8 @@ activity*:
    |step| over a centred window of ``width`` frames — by default ``context_periods`` repetition periods, read off
    the data's autocorrelation — standardised and reduced to their principal axes (``variance`` kept).
 2. **Regimes** k = 1..K with Gaussian emissions y(t) ~ N(mu_k, Lambda_k^-1) (full covariance), Normal-Wishart priors.
-3. **A semi-Markov chain** with a minimum duration (``min_duration``, default the context width) and a geometric
+3. **A semi-Markov chain** with a minimum duration (``min_duration``, default twice the context width: a window that
+   straddles two activities mixes them for one width, and must not become a regime of its own) and a geometric
    tail, by state expansion (:mod:`tscdl_bayes.inference.hsmm`): a_k ~ Beta(stay_a, stay_b) the tail's stay
    probability, B[k, .] ~ Dir(exit_conc) the next regime, pi ~ Dir(init_conc) the first.
 4. **Tempering.** Neighbouring context windows overlap by width - 1 frames, so each frame's evidence enters about
@@ -66,7 +67,7 @@ class ActivityHSMM(ChangepointModel):
     ----------
     context : width of the context window in frames (0: ``context_periods`` repetition periods of the data)
     context_periods : the automatic width in repetition periods
-    min_duration : shortest regime in frames (0: the context width)
+    min_duration : shortest regime in frames (0: twice the context width)
     variance : fraction of the statistics' variance kept on principal axes
     min_regimes, max_regimes : the range of K searched by the evidence bound
     prior_scale : prior sd of the statistics within a regime (standardised units)
@@ -213,7 +214,9 @@ class ActivityHSMM(ChangepointModel):
         start = time.perf_counter()
         self.dim_ = space.dim
         Y = self._fit_statistics(space)
-        self.duration_ = int(self.min_duration) if self.min_duration > 0 else int(self.width_)
+        # a context window that straddles two activities mixes them for about one width; a regime must outlast
+        # that, or the mixed windows become a "transition regime" of their own
+        self.duration_ = int(self.min_duration) if self.min_duration > 0 else 2 * int(self.width_)
         self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
         self.power_ = 1.0 / self.width_ if self.power <= 0 else float(self.power)
         rng = np.random.default_rng(self.random_state)
