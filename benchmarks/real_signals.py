@@ -88,8 +88,11 @@ def gaussian_hmm(demos, task, seed=0):
 PEERS = {"pelt-rbf": pelt, "kernelcpd-told-count": kernel_told, "gaussian-hmm": gaussian_hmm}
 
 
-def run_preset(name, demos, seed=0):
-    seg = load_model(name).build(random_state=seed, progress=False)
+def run_preset(name, demos, seed=0, overrides=None):
+    preset = load_model(name)
+    if overrides:
+        preset = preset.with_overrides(overrides)
+    seg = preset.build(random_state=seed, progress=False)
     seg.fit(demos)
     result = seg.result_
     frames = result.predicted_frames(0.5)
@@ -112,10 +115,15 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", default=None, help="comma-separated task names (default: all of the split)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a preset value for every model (tuning on --split tune)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     names = args.tasks.split(",") if args.tasks else [n for n, t in TASKS.items() if args.split in ("all", t.split)]
     models = [m for m in args.models.split(",") if m]
+    from tscdl_bayes.cli.common import parse_overrides
+
+    overrides = parse_overrides(args.set)
     rows = []
     print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'pred/true':>10s} {'s':>7s}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -128,7 +136,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 try:
                     if peer is None:
-                        preds, _ = run_preset(method, demos, args.seed)
+                        preds, _ = run_preset(method, demos, args.seed, overrides)
                     else:
                         preds = peer(demos, task)
                 except Exception as exc:  # a peer or model failing is a figure too

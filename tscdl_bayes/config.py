@@ -37,6 +37,7 @@ CHANGEPOINT_MODELS = {
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "slds": "tscdl_bayes.changepoints.slds:SLDS",
     "activity": "tscdl_bayes.changepoints.activity:ActivityHSMM",
+    "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

@@ -1,0 +1,217 @@
+"""Activity segments: exact Bayesian change points per demo over context statistics (a product-partition model).
+
+Like :mod:`tscdl_bayes.changepoints.activity`, a regime is a sustained activity seen through its context
+statistics (:mod:`tscdl_bayes.context`), but each demo's activities get their own parameters: in a multi-person
+recording set the same step looks different from person to person (and two steps of one person can look alike
+across people), so regimes shared by all demos either split by person or merge neighbouring steps. Here each
+segment of a demo has its own mean of the statistics, and the steps are matched across demos afterwards by the
+transition-state stage (the paper's Section III-B), which is where TSC shares information between demos.
+
+Model, per demo, in statistics whitened by their within-segment covariance and rotated so that the prior
+covariance of segment means is diagonal (both estimated from all demos)::
+
+    segment lengths     L ~ q (1 - q)^(L - D), L >= D (``min_duration``, default twice the context width)
+    segment means       mu ~ N(0, diag(s^2))                       (s^2: the between-segment variance)
+    statistics          y(t) | mu ~ N(mu, I), likelihood raised to 1 / width (``power``)
+
+The power counts each frame once: neighbouring context windows share width - 1 frames. q has a uniform prior on a
+grid of mean segment lengths; its posterior pools all demos. Inference is exact (:mod:`tscdl_bayes.inference.
+partition`): P(a change after t | y), mixed over the q grid, and joint draws (q_s, then a segmentation). Each change
+of a draw is then placed on its frame by the single frames x(t) of the two segments it separates (Gaussians of
+each segment's own frames; the exact local posterior of the split, as in ``ActivityHSMM._refine``), and P(change
+after t) is that local posterior averaged over the draws.
+
+Frame convention: a change after frame t has transition state x(t) (paper Section III-A); a path's "regime" is the
+index of the segment within its demo.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from tscdl_bayes.changepoints.activity import ActivityHSMM
+from tscdl_bayes.changepoints.base import RegimePosterior
+from tscdl_bayes.inference.partition import partition_map, partition_posterior, partition_sample
+from tscdl_bayes.states import StateSpace
+
+__all__ = ["ContextSegments"]
+
+
+class ContextSegments(ActivityHSMM):
+    """Exact product-partition change points per demo over context statistics (module docstring).
+
+    Parameters
+    ----------
+    context, context_periods, min_duration, variance, power : as :class:`ActivityHSMM`
+    n_rates : size of the grid of mean segment lengths (geometric, from 2 min_duration to the longest demo)
+    between_floor : smallest between-segment variance of a whitened statistic
+    frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame
+    random_state : seed
+    """
+
+    name = "segments"
+
+    def __init__(
+        self,
+        *,
+        context: int = 0,
+        context_periods: float = 1.0,
+        min_duration: int = 0,
+        variance: float = 0.99,
+        power: float = 0.0,
+        n_rates: int = 8,
+        between_floor: float = 0.05,
+        frame_shrinkage: float = 0.05,
+        frame_power: float = 1.0,
+        progress: bool | None = None,
+        random_state: int | None = 0,
+    ):
+        self.context = context
+        self.context_periods = context_periods
+        self.min_duration = min_duration
+        self.variance = variance
+        self.power = power
+        self.n_rates = n_rates
+        self.between_floor = between_floor
+        self.frame_shrinkage = frame_shrinkage
+        self.frame_power = frame_power
+        self.progress = progress
+        self.random_state = random_state
+
+    # -- the segment marginal likelihood ------------------------------------------------------------------------------
+    def _whiten(self, Y: list[np.ndarray]) -> list[np.ndarray]:
+        return [y @ self.rotation_ for y in Y]
+
+    def _segment_table(self, y: np.ndarray) -> np.ndarray:
+        """seg[a, b]: log marginal likelihood of y_a..y_b as one segment, up to terms that every segmentation of the
+        demo shares: -1/2 sum_j log(1 + n s_j^2 / v) + sum_j A_j^2 s_j^2 / (2 v (v + n s_j^2)), v = 1 / power."""
+        T, p = y.shape
+        v = 1.0 / self.power_
+        s2 = self.between_
+        C = np.concatenate([np.zeros((1, p)), np.cumsum(y, axis=0)])
+        seg = np.full((T + 1, T), -np.inf)
+        D = self.duration_
+        for a in range(T - D + 1):
+            b = np.arange(a + D - 1, T)
+            n = (b - a + 1)[:, None]
+            A = C[b + 1] - C[a]
+            denom = v + n * s2[None]
+            seg[a, b] = (-0.5 * np.log1p(n * s2[None] / v) + A**2 * s2[None] / (2 * v * denom)).sum(1)
+        return seg
+
+    def fit(self, space: StateSpace) -> "ContextSegments":
+        start = time.perf_counter()
+        self.dim_ = space.dim
+        Y = self._fit_statistics(space)
+        w = int(self.width_)
+        self.duration_ = int(self.min_duration) if self.min_duration > 0 else 2 * w
+        self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
+        self.power_ = 1.0 / w if self.power <= 0 else float(self.power)
+        # within-segment covariance: half the covariance of differences one context width apart
+        diffs = np.concatenate([y[w:] - y[:-w] for y in Y if len(y) > w]) if w > 0 else np.concatenate(Y)
+        within = np.cov(diffs, rowvar=False).reshape(Y[0].shape[1], -1) / 2.0
+        evals, evecs = np.linalg.eigh(within)
+        white = evecs / np.sqrt(np.maximum(evals, 1e-6))
+        Z = np.concatenate([y @ white for y in Y])
+        tot_vals, tot_vecs = np.linalg.eigh(np.cov(Z, rowvar=False).reshape(Z.shape[1], -1))
+        self.rotation_ = white @ tot_vecs
+        self.between_ = np.maximum(tot_vals - 1.0, self.between_floor)
+        Yw = self._whiten(Y)
+        longest = max(len(y) for y in Yw)
+        lo, hi = 2.0 * self.duration_, max(2.0 * self.duration_ + 1, float(longest))
+        means = np.geomspace(lo, hi, int(self.n_rates))
+        self.rates_ = 1.0 / np.maximum(means - self.duration_ + 1.0, 1.0)  # q with mean length D + (1 - q) / q
+        log_z = np.zeros(len(self.rates_))
+        for y in Yw:
+            seg = self._segment_table(y)
+            log_z += [partition_posterior(seg, self.duration_, q).log_z for q in self.rates_]
+        self.rate_weights_ = np.exp(log_z - log_z.max())
+        self.rate_weights_ /= self.rate_weights_.sum()
+        self.diagnostics_ = {
+            "inference": "exact",
+            "context_width": w,
+            "min_duration": int(self.duration_),
+            "power": float(self.power_),
+            "statistics_dims": int(self.axes_.shape[1]),
+            "mean_segment_length": float(((means) * self.rate_weights_).sum()),
+            "rate_posterior": {f"{m:.0f}": float(p) for m, p in zip(means, self.rate_weights_)},
+            "converged": True,
+            "seconds": time.perf_counter() - start,
+        }
+        return self
+
+    # -- the globals --------------------------------------------------------------------------------------------------
+    def _check_fitted(self):
+        if not hasattr(self, "rates_"):
+            raise RuntimeError("ContextSegments is not fitted: call fit(space) first")
+
+    def _draw_rates(self, n_draws: int, seed) -> np.ndarray:
+        """Draw s of q uses the stream SeedSequence([seed, s]) (the same draw here and in :meth:`global_draws`)."""
+        self._check_fitted()
+        base = 0 if seed is None else int(seed)
+        idx = [np.random.default_rng(np.random.SeedSequence([base, s])).choice(len(self.rates_), p=self.rate_weights_)
+               for s in range(int(n_draws))]
+        return np.asarray(idx, dtype=int)
+
+    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        q = self.rates_[self._draw_rates(n_draws, seed)]
+        return {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
+
+    # -- the posterior ------------------------------------------------------------------------------------------------
+    def _segment_frames(self, x: np.ndarray, path: np.ndarray) -> np.ndarray:
+        """Cumulative single-frame log-likelihoods (T + 1, n_segments) under each segment's own Gaussian."""
+        d = x.shape[1]
+        cols = []
+        for k in range(int(path.max()) + 1):
+            xs = x[path == k]
+            mean = xs.mean(0)
+            cov = np.cov(xs, rowvar=False).reshape(d, d) if len(xs) > 1 else np.zeros((d, d))
+            prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
+            diff = x - mean
+            ll = self.frame_power * (0.5 * np.linalg.slogdet(prec)[1] - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
+            cols.append(ll)
+        return np.concatenate([np.zeros((1, len(cols))), np.cumsum(np.stack(cols, 1), axis=0)])
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        self._check_fitted()
+        if space.dim != self.dim_:
+            raise ValueError(f"the model was fitted on {self.dim_}-d states, these are {space.dim}-d")
+        Y = self._statistics(space)
+        Yw = self._whiten(Y)
+        S = max(1, int(n_draws))
+        rate_idx = self._draw_rates(S, seed)
+        base = 0 if seed is None else int(seed)
+        frames, out_paths, p_trans, map_path = [], [], [], []
+        for i, y in enumerate(Yw):
+            T = len(y)
+            seg = self._segment_table(y)
+            posts = {}
+            for r in np.unique(np.concatenate([rate_idx, [int(np.argmax(self.rate_weights_))]])):
+                posts[int(r)] = partition_posterior(seg, self.duration_, self.rates_[r])
+            paths = np.zeros((S, T), dtype=np.int64)
+            p_acc = np.zeros(T)
+            x = space.states[i]
+            for s in range(S):
+                rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
+                r = int(rate_idx[s])
+                ends = partition_sample(seg, self.duration_, self.rates_[r], posts[r], rng)
+                path = np.zeros(T, dtype=np.int64)
+                for e in ends:
+                    path[e + 1:] += 1
+                if len(ends):
+                    path = self._refine(path, self._segment_frames(x, path), rng, p_acc)
+                paths[s] = path
+            frames.append(np.arange(T))
+            out_paths.append(paths)
+            p_trans.append(np.clip(p_acc[: T - 1] / S, 0.0, 1.0))
+            mp = np.zeros(T, dtype=np.int64)
+            for e in partition_map(seg, self.duration_, self.rates_[int(np.argmax(self.rate_weights_))]):
+                mp[e + 1:] += 1
+            map_path.append(mp)
+        n_reg = int(max(p.max() for p in out_paths) + 1)
+        return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path,
+                               n_regimes=max(n_reg, int(max(m.max() for m in map_path)) + 1),
+                               diagnostics={"model": self.name, "n_draws": S},
+                               transition_states=[self._around(y) for y in Y])
