@@ -111,7 +111,7 @@ def score(demos, preds, tol):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--split", choices=("report", "tune", "all"), default="report")
-    ap.add_argument("--models", default="activity,bayes-dpgmm,tscdl-point,arhmm")
+    ap.add_argument("--models", default="activity,activity-hsmm,bayes-dpgmm,tscdl-point,arhmm")
     ap.add_argument("--tasks", default=None, help="comma-separated task names (default: all of the split)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--seed", type=int, default=0)

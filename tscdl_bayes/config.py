@@ -36,8 +36,8 @@ CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "slds": "tscdl_bayes.changepoints.slds:SLDS",
-    "activity": "tscdl_bayes.changepoints.activity:ActivityHSMM",
     "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
+    "activity-hsmm": "tscdl_bayes.changepoints.activity:ActivityHSMM",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

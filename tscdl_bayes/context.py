@@ -43,9 +43,10 @@ def context_features(x: np.ndarray, width: int) -> np.ndarray:
     return np.concatenate([mean, 0.5 * np.log(var + _EPS**2), np.log(speed + _EPS)], axis=1)
 
 
-def dominant_period(states: list[np.ndarray], max_lag: int | None = None) -> float | None:
-    """The repetition period in frames (median over demos of the pooled-dimension autocorrelation's first peak after
-    its first zero crossing), or None when the signals do not repeat."""
+def dominant_period(states: list[np.ndarray], max_lag: int | None = None, min_peak: float = 0.3) -> float | None:
+    """The repetition period in frames: the median over demos of the lag of the pooled-dimension autocorrelation's
+    first peak after its first zero crossing, counting a demo as repeating when that peak is above ``min_peak``;
+    None when fewer than half of the demos repeat."""
     periods = []
     for x in states:
         x = np.asarray(x, dtype=float)
@@ -68,12 +69,13 @@ def dominant_period(states: list[np.ndarray], max_lag: int | None = None) -> flo
         if len(seg) < 3:
             continue
         peak = z + int(np.argmax(seg))
-        if ac[peak] > 0.05 and peak < lag_max:
+        if ac[peak] > min_peak and peak < lag_max:
             periods.append(peak)
-    return float(np.median(periods)) if periods else None
+    n = sum(len(x) >= 16 for x in states)
+    return float(np.median(periods)) if periods and 2 * len(periods) >= n else None
 
 
-def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0, fallback: int = 3,
+def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0, fallback: int = 8,
                   largest: int = 60) -> int:
     """``width`` when it is positive, else ``periods`` repetition periods (:func:`dominant_period`), at least 3 and at
     most ``largest`` frames (``fallback`` when the signals do not repeat)."""

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tscdl_bayes.changepoints.activity import ActivityHSMM
+from tscdl_bayes.changepoints.segments import ContextSegments
 from tscdl_bayes.config import load_model
 from tscdl_bayes.context import context_features, dominant_period
 from tscdl_bayes.data.demo import DemoSet, Demonstration
@@ -86,6 +87,25 @@ def test_same_seed_same_draws_and_global_draws_are_the_paths_draws(fitted):
     assert np.all(g1["dwell_time"][0] >= model.duration_)
 
 
+def test_segments_recover_each_demos_activities_and_draws_are_reproducible():
+    demos = periodic_task(seed=1)
+    space = build_states(demos, "K")
+    model = ContextSegments(random_state=0).fit(space)
+    assert model.diagnostics_["context_width"] >= 4
+    post = model.posterior(space, n_draws=20, seed=0)
+    true = [d.label_boundaries() for d in demos]
+    pred = [post.change_points(i, 0) for i in range(len(demos))]
+    assert [len(p) for p in pred] == [2] * len(demos)
+    assert boundary_scores_many(true, pred, 3).f1 >= 0.8
+    for i in range(len(demos)):
+        assert post.p_transition[i].sum() == pytest.approx(2.0, abs=0.2)
+    again = model.posterior(space, n_draws=20, seed=0)
+    for a, b in zip(post.paths, again.paths):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(model.global_draws(5, 0)["segment_rate"][0][:3],
+                                  model.global_draws(3, 0)["segment_rate"][0])
+
+
 def test_bad_regime_range_is_a_named_error():
     from tscdl_bayes.errors import InputError
 
@@ -96,8 +116,9 @@ def test_bad_regime_range_is_a_named_error():
 
 @pytest.mark.slow
 def test_real_recording_fixture_count_within_twice_the_truth():
-    """Benchmark-style check on real smartwatch recordings (tests/fixtures/watch/README.md): the activity preset,
-    not told the count, predicts between half and twice the true number of transitions."""
+    """Benchmark-style check on real smartwatch recordings (tests/fixtures/watch/README.md): the default Bayesian
+    preset for such data (activity), not told the count, predicts between half and twice the true number of
+    transitions (the other presets predict 10-20 times too many on such data)."""
     demos = load_demos(FIXTURE)
     seg = load_model("activity").build(random_state=0, progress=False, n_draws=40)
     seg.fit(demos)

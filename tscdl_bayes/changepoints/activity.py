@@ -82,7 +82,7 @@ class ActivityHSMM(ChangepointModel):
     random_state : seed of the fit
     """
 
-    name = "activity"
+    name = "activity-hsmm"
 
     def __init__(
         self,

@@ -44,8 +44,12 @@ class ContextSegments(ActivityHSMM):
 
     Parameters
     ----------
-    context, context_periods, min_duration, variance, power : as :class:`ActivityHSMM`
+    context, context_periods, variance, power : as :class:`ActivityHSMM`
+    min_duration : shortest segment in frames (0: ``min_widths`` context widths)
+    min_widths : the default minimum duration, in context widths
     n_rates : size of the grid of mean segment lengths (geometric, from 2 min_duration to the longest demo)
+    block : changes are searched on edges this many frames apart (0: a quarter of the context width), then placed
+        on their frame; the exact recursion costs O((T / block)^2) per demo
     between_floor : smallest between-segment variance of a whitened statistic
     frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame
     random_state : seed
@@ -57,11 +61,13 @@ class ContextSegments(ActivityHSMM):
         self,
         *,
         context: int = 0,
-        context_periods: float = 1.0,
+        context_periods: float = 1.5,
         min_duration: int = 0,
         variance: float = 0.99,
         power: float = 0.0,
+        min_widths: float = 3.0,
         n_rates: int = 8,
+        block: int = 0,
         between_floor: float = 0.05,
         frame_shrinkage: float = 0.05,
         frame_power: float = 1.0,
@@ -73,7 +79,9 @@ class ContextSegments(ActivityHSMM):
         self.min_duration = min_duration
         self.variance = variance
         self.power = power
+        self.min_widths = min_widths
         self.n_rates = n_rates
+        self.block = block
         self.between_floor = between_floor
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
@@ -84,29 +92,48 @@ class ContextSegments(ActivityHSMM):
     def _whiten(self, Y: list[np.ndarray]) -> list[np.ndarray]:
         return [y @ self.rotation_ for y in Y]
 
+    def _blocks(self, T: int) -> np.ndarray:
+        """Frame index of each block start, plus T: changes are searched on block edges (``block`` frames apart,
+        default a quarter of the context width), then placed on their frame by the single frames."""
+        b = max(1, int(self.block) if self.block > 0 else int(self.width_) // 4)
+        return np.append(np.arange(0, T, b), T)
+
     def _segment_table(self, y: np.ndarray) -> np.ndarray:
-        """seg[a, b]: log marginal likelihood of y_a..y_b as one segment, up to terms that every segmentation of the
-        demo shares: -1/2 sum_j log(1 + n s_j^2 / v) + sum_j A_j^2 s_j^2 / (2 v (v + n s_j^2)), v = 1 / power."""
+        """seg[a, b]: log marginal likelihood of blocks a..b (frames edges[a]..edges[b+1]-1) as one segment, up to
+        terms every segmentation of the demo shares: -1/2 sum_j log(1 + n s_j^2 / v) + sum_j A_j^2 s_j^2 /
+        (2 v (v + n s_j^2)), n frames, A their sum, v = 1 / power."""
         T, p = y.shape
+        edges = self._blocks(T)
+        nb = len(edges) - 1
         v = 1.0 / self.power_
         s2 = self.between_
-        C = np.concatenate([np.zeros((1, p)), np.cumsum(y, axis=0)])
-        seg = np.full((T + 1, T), -np.inf)
-        D = self.duration_
-        for a in range(T - D + 1):
-            b = np.arange(a + D - 1, T)
-            n = (b - a + 1)[:, None]
+        C = np.concatenate([np.zeros((1, p)), np.cumsum(y, axis=0)])[edges]
+        seg = np.full((nb + 1, nb), -np.inf)
+        for a in range(nb):
+            b = np.arange(a, nb)
+            n = (edges[b + 1] - edges[a])[:, None]
             A = C[b + 1] - C[a]
-            denom = v + n * s2[None]
-            seg[a, b] = (-0.5 * np.log1p(n * s2[None] / v) + A**2 * s2[None] / (2 * v * denom)).sum(1)
+            val = (-0.5 * np.log1p(n * s2[None] / v) + A**2 * s2[None] / (2 * v * (v + n * s2[None]))).sum(1)
+            seg[a, b] = np.where(n[:, 0] >= self.duration_, val, -np.inf)
         return seg
+
+    def _grid(self, T: int) -> tuple[np.ndarray, int]:
+        """Block edges and the minimum duration in blocks."""
+        edges = self._blocks(T)
+        b = edges[1] - edges[0] if len(edges) > 1 else 1
+        return edges, max(1, int(np.ceil(self.duration_ / b)))
+
+    def _block_rate(self, q: float, T: int) -> float:
+        edges = self._blocks(T)
+        b = edges[1] - edges[0] if len(edges) > 1 else 1
+        return float(1.0 - (1.0 - q) ** b)
 
     def fit(self, space: StateSpace) -> "ContextSegments":
         start = time.perf_counter()
         self.dim_ = space.dim
         Y = self._fit_statistics(space)
         w = int(self.width_)
-        self.duration_ = int(self.min_duration) if self.min_duration > 0 else 2 * w
+        self.duration_ = int(self.min_duration) if self.min_duration > 0 else int(round(self.min_widths * w))
         self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
         self.power_ = 1.0 / w if self.power <= 0 else float(self.power)
         # within-segment covariance: half the covariance of differences one context width apart
@@ -126,7 +153,8 @@ class ContextSegments(ActivityHSMM):
         log_z = np.zeros(len(self.rates_))
         for y in Yw:
             seg = self._segment_table(y)
-            log_z += [partition_posterior(seg, self.duration_, q).log_z for q in self.rates_]
+            _, Db = self._grid(len(y))
+            log_z += [partition_posterior(seg, Db, self._block_rate(q, len(y))).log_z for q in self.rates_]
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
         self.diagnostics_ = {
@@ -187,16 +215,17 @@ class ContextSegments(ActivityHSMM):
         for i, y in enumerate(Yw):
             T = len(y)
             seg = self._segment_table(y)
+            edges, Db = self._grid(T)
             posts = {}
             for r in np.unique(np.concatenate([rate_idx, [int(np.argmax(self.rate_weights_))]])):
-                posts[int(r)] = partition_posterior(seg, self.duration_, self.rates_[r])
+                posts[int(r)] = partition_posterior(seg, Db, self._block_rate(self.rates_[r], T))
             paths = np.zeros((S, T), dtype=np.int64)
             p_acc = np.zeros(T)
             x = space.states[i]
             for s in range(S):
                 rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
                 r = int(rate_idx[s])
-                ends = partition_sample(seg, self.duration_, self.rates_[r], posts[r], rng)
+                ends = edges[partition_sample(seg, Db, self._block_rate(self.rates_[r], T), posts[r], rng) + 1] - 1
                 path = np.zeros(T, dtype=np.int64)
                 for e in ends:
                     path[e + 1:] += 1
@@ -207,7 +236,8 @@ class ContextSegments(ActivityHSMM):
             out_paths.append(paths)
             p_trans.append(np.clip(p_acc[: T - 1] / S, 0.0, 1.0))
             mp = np.zeros(T, dtype=np.int64)
-            for e in partition_map(seg, self.duration_, self.rates_[int(np.argmax(self.rate_weights_))]):
+            best = self._block_rate(self.rates_[int(np.argmax(self.rate_weights_))], T)
+            for e in edges[partition_map(seg, Db, best) + 1] - 1:
                 mp[e + 1:] += 1
             map_path.append(mp)
         n_reg = int(max(p.max() for p in out_paths) + 1)
