@@ -40,6 +40,8 @@ CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "slds": "tscdl_bayes.changepoints.slds:SLDS",
+    "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
+    "activity-hsmm": "tscdl_bayes.changepoints.activity:ActivityHSMM",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {
