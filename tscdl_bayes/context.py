@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["context_features", "dominant_period", "context_width"]
+__all__ = ["context_features", "dominant_period", "context_width", "correlation_time"]
 
 _EPS = 1e-3
 
@@ -85,3 +85,26 @@ def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0
     if p is None:
         return int(fallback)
     return int(np.clip(round(periods * p), 3, largest))
+
+
+def correlation_time(states: list[np.ndarray], max_lag: int = 200) -> float:
+    """The integrated autocorrelation time of the single frames, 1 + 2 sum_k rho_k summed up to the first lag
+    where rho_k <= 0 (pooled over dimensions, median over demos; at least 1). A likelihood over T correlated frames
+    carries about T / tau frames' evidence: the frame-placement likelihood is raised to 1 / tau."""
+    taus = []
+    for x in states:
+        x = np.asarray(x, dtype=float)
+        T = len(x)
+        if T < 8:
+            continue
+        x = x - x.mean(0)
+        n = 1 << int(np.ceil(np.log2(2 * T)))
+        f = np.fft.rfft(x, n=n, axis=0)
+        ac = np.fft.irfft(np.abs(f) ** 2, n=n, axis=0)[: min(max_lag, T // 2) + 1].sum(1)
+        if ac[0] <= 0:
+            continue
+        ac = ac / ac[0]
+        neg = np.flatnonzero(ac[1:] <= 0)
+        end = neg[0] + 1 if len(neg) else len(ac)
+        taus.append(1.0 + 2.0 * ac[1:end].sum())
+    return float(max(1.0, np.median(taus))) if taus else 1.0

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.special import digamma, logsumexp
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.context import context_features, context_width
+from tscdl_bayes.context import context_features, context_width, correlation_time
 from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
@@ -72,6 +72,8 @@ class ContextStatistics:
 
     def _fit_statistics(self, space: StateSpace) -> list[np.ndarray]:
         self.width_ = context_width(space.states, self.context, self.context_periods)
+        self.frame_power_ = (1.0 / correlation_time(space.states) if self.frame_power <= 0
+                             else float(self.frame_power))
         raw = np.concatenate([context_features(x, self.width_) for x in space.states])
         self.stat_mean_ = raw.mean(0)
         sd = raw.std(0)
@@ -141,7 +143,8 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     max_iter, tol : variational iterations per fit and the relative bound change that stops them
     restarts : k-means starts per K
     frame_shrinkage : added to the diagonal of each regime's single-frame covariance (standardised units)
-    frame_power : power of the single-frame likelihood that places each change on its frame
+    frame_power : power of the single-frame likelihood that places each change on its frame (0: 1 / the frames'
+        integrated autocorrelation time, :func:`~tscdl_bayes.context.correlation_time`)
     random_state : seed of the fit
     """
 
@@ -152,7 +155,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         "variance": Float(gt=0, le=1), "min_regimes": Int(lo=2), "max_regimes": Int(lo=2, hi=50),
         "prior_scale": Float(gt=0), "prior_dof": Float(gt=0), "stay_a": Float(gt=0), "stay_b": Float(gt=0),
         "exit_conc": Float(gt=0), "init_conc": Float(gt=0), "power": Float(ge=0), "max_iter": Int(lo=1),
-        "tol": Float(gt=0), "restarts": Int(lo=1), "frame_shrinkage": Float(gt=0), "frame_power": Float(gt=0),
+        "tol": Float(gt=0), "restarts": Int(lo=1), "frame_shrinkage": Float(gt=0), "frame_power": Float(ge=0),
         "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
     }
 
@@ -176,7 +179,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         tol: float = 1e-5,
         restarts: int = 1,
         frame_shrinkage: float = 0.05,
-        frame_power: float = 1.0,
+        frame_power: float = 0.0,
         progress: bool | None = None,
         random_state: int | None = 0,
     ):
@@ -290,6 +293,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             "context_width": int(self.width_),
             "min_duration": int(self.duration_),
             "power": float(self.power_),
+            "frame_power": float(self.frame_power_),
             "statistics_dims": int(self.axes_.shape[1]),
             "elbo_by_k": {int(k): float(v) for k, v in bounds.items()},
             "n_regimes": int(K),
@@ -318,7 +322,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     def _frame_loglik(self, x: np.ndarray) -> np.ndarray:
         diff = x[:, None, :] - self.frame_mean_[None]
         maha = np.einsum("nki,kij,nkj->nk", diff, self.frame_prec_, diff)
-        return self.frame_power * (0.5 * self.frame_logdet_[None] - 0.5 * maha)
+        return self.frame_power_ * (0.5 * self.frame_logdet_[None] - 0.5 * maha)
 
     # -- the globals --------------------------------------------------------------------------------------------------
     def _check_fitted(self):

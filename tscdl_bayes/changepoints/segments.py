@@ -52,7 +52,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     block : changes are searched on edges this many frames apart (0: a quarter of the context width), then placed
         on their frame; the exact recursion costs O((T / block)^2) per demo
     between_floor : smallest between-segment variance of a whitened statistic
-    frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame
+    frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame (as
+        :class:`~tscdl_bayes.changepoints.activity.ActivityHSMM`)
     random_state : seed
     """
 
@@ -61,7 +62,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     param_specs = {
         "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
         "variance": Float(gt=0, le=1), "power": Float(ge=0), "min_widths": Float(gt=0), "n_rates": Int(lo=1),
-        "block": Int(lo=0), "between_floor": Float(gt=0), "frame_shrinkage": Float(gt=0), "frame_power": Float(gt=0),
+        "block": Int(lo=0), "between_floor": Float(gt=0), "frame_shrinkage": Float(gt=0), "frame_power": Float(ge=0),
         "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
     }
 
@@ -78,7 +79,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         block: int = 0,
         between_floor: float = 0.05,
         frame_shrinkage: float = 0.05,
-        frame_power: float = 1.0,
+        frame_power: float = 0.0,
         progress: bool | None = None,
         random_state: int | None = 0,
     ):
@@ -170,6 +171,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             "context_width": w,
             "min_duration": int(self.duration_),
             "power": float(self.power_),
+            "frame_power": float(self.frame_power_),
             "statistics_dims": int(self.axes_.shape[1]),
             "mean_segment_length": float(((means) * self.rate_weights_).sum()),
             "rate_posterior": {f"{m:.0f}": float(p) for m, p in zip(means, self.rate_weights_)},
@@ -206,7 +208,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             cov = np.cov(xs, rowvar=False).reshape(d, d) if len(xs) > 1 else np.zeros((d, d))
             prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
             diff = x - mean
-            ll = self.frame_power * (0.5 * np.linalg.slogdet(prec)[1] - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
+            ll = self.frame_power_ * (0.5 * np.linalg.slogdet(prec)[1] - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
             cols.append(ll)
         return np.concatenate([np.zeros((1, len(cols))), np.cumsum(np.stack(cols, 1), axis=0)])
 
