@@ -30,7 +30,7 @@ from pyro.infer import SVI, TraceMeanField_ELBO
 from pyro.optim import ClippedAdam
 
 from tscdl_bayes.changepoints.point import PointDPGMM
-from tscdl_bayes.changepoints.slds import SLDS, Steps
+from tscdl_bayes.changepoints.arhmm import ARHMM, Steps
 from tscdl_bayes.data.synthetic_slds import make_slds
 from tscdl_bayes.inference.svi import ConvergenceWarning
 from tscdl_bayes.states import build_states
@@ -44,7 +44,7 @@ def _space(frames: int, dim: int, seed: int = 0):
     return build_states(task.demos, "K")
 
 
-def _ms_per_step(model: SLDS, space, steps: int) -> float:
+def _ms_per_step(model: ARHMM, space, steps: int) -> float:
     """Time ``steps`` SVI steps from the model's own initialisation (what fit() runs, minus the convergence check)."""
     pyro.clear_param_store()
     dt = model._torch_dtype()
@@ -64,7 +64,7 @@ def _ms_per_step(model: SLDS, space, steps: int) -> float:
 def _row(frames: int, dim: int, args) -> dict:
     space = _space(frames, dim)
     n_frames = int(space.lengths.sum())
-    model = SLDS(restarts=1, num_steps=args.max_steps, min_steps=100, progress=False, random_state=0)
+    model = ARHMM(restarts=1, num_steps=args.max_steps, min_steps=100, progress=False, random_state=0)
     ms = _ms_per_step(model, space, args.timed_steps)
     start = time.perf_counter()
     with warnings.catch_warnings():

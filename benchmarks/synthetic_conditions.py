@@ -6,7 +6,7 @@ true transition frames by the 90% credible intervals and their mean width. Avera
 with per-demo target noise off (the paper's noise-free case) unless --target-noise. Visual features (modality Z,
 K+Z) need a feature extractor, which this version does not ship; the table covers modality K.
 
-    python benchmarks/synthetic_conditions.py [--models tscdl-point bayes-dpgmm slds] [--seeds 3] [--demos 6]
+    python benchmarks/synthetic_conditions.py [--models tscdl-point bayes-dpgmm arhmm slds] [--seeds 3] [--demos 6]
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from tscdl_bayes.report.evaluate import evaluate
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--models", nargs="+", default=["tscdl-point", "bayes-dpgmm", "slds"])
+    ap.add_argument("--models", nargs="+", default=["tscdl-point", "bayes-dpgmm", "arhmm", "slds"])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--demos", type=int, default=6)
     ap.add_argument("--target-noise", action="store_true")

@@ -218,9 +218,9 @@ def test_tscdl_class_defaults_match_the_preset():
 
 
 def test_bayesian_classes_take_their_presets_defaults():
-    from tscdl_bayes.segmenter import SLDSTSC, BayesianTSC
+    from tscdl_bayes.segmenter import ARHMMTSC, BayesianTSC
 
-    for cls, name in ((BayesianTSC, "bayes-dpgmm"), (SLDSTSC, "slds")):
+    for cls, name in ((BayesianTSC, "bayes-dpgmm"), (ARHMMTSC, "arhmm")):
         preset = load_model(name).build().get_params()
         seg = cls(rho=0.7)
         params = seg.get_params()

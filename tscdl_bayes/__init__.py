@@ -7,7 +7,7 @@ Public API (imported lazily so that ``import tscdl_bayes`` and the CLI start fas
     load_demos, Demonstration, DemoSet       where data enters (tscdl_bayes.data)
     synthesize, write_demo_folder            the paper's synthetic task and the demo-folder writer
     SegmentationResult                       the one result type every segmenter returns
-    TSCDL, BayesianTSC, SLDSTSC              the segmenters (point estimate, Pyro DP mixture, Pyro SLDS)
+    TSCDL, BayesianTSC, ARHMMTSC, SLDSTSC    the segmenters (point estimate, Pyro DP mixture, Pyro AR-HMM and SLDS)
     load_model                               a preset from models/*.toml, by name or path
 """
 
@@ -26,6 +26,7 @@ _LAZY = {
     "SegmentationResult": "tscdl_bayes.result",
     "TSCDL": "tscdl_bayes.segmenter",
     "BayesianTSC": "tscdl_bayes.segmenter",
+    "ARHMMTSC": "tscdl_bayes.segmenter",
     "SLDSTSC": "tscdl_bayes.segmenter",
     "Segmenter": "tscdl_bayes.segmenter",
     "load_model": "tscdl_bayes.config",

@@ -7,7 +7,7 @@ a wrong type is an error naming the key (and the file), never a silently ignored
     name = "tscdl-point"            # shown in reports
     description = "..."
     [states]       modality, standardize
-    [changepoints] model = "point" | "dpgmm" | "slds", then any keyword of that model's class
+    [changepoints] model = "point" | "dpgmm" | "arhmm" | "slds", then any keyword of that model's class
     [transitions]  clusterer = "point" | "bayes", then any keyword of that clusterer's class
     [pruning]      rho, level, weights
     [posterior]    n_draws, interval, min_p, event_method, min_gap, interval_pad, fit_draws
@@ -35,7 +35,7 @@ __all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "CHANG
 CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
-    "slds": "tscdl_bayes.changepoints.slds:SLDS",
+    "arhmm": "tscdl_bayes.changepoints.arhmm:ARHMM",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

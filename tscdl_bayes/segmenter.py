@@ -3,7 +3,7 @@
 ``Segmenter`` composes the stages — states (:mod:`states`), a change-point model (:mod:`changepoints`), the shared
 transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (:mod:`transitions.jackknife`) — and
 returns a :class:`SegmentationResult`. ``TSCDL`` is the paper's point estimate with scikit-learn-style flat
-parameters; ``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot. ``segment`` applies a
+parameters; ``BayesianTSC``, ``ARHMMTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot. ``segment`` applies a
 fitted segmenter to new demonstrations without refitting (``tscdl segment``).
 """
 
@@ -29,7 +29,7 @@ from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionC
 from tscdl_bayes.transitions.jackknife import attach_windows, data_key, jackknife_windows, run_jackknife
 from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_stage
 
-__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted"]
+__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "ARHMMTSC", "SLDSTSC", "load_fitted"]
 
 FIT_FILE = "fit.pkl"
 
@@ -69,7 +69,7 @@ class Segmenter:
     Parameters
     ----------
     changepoints : ChangepointModel
-        The change-point stage (``PointDPGMM``, ``BayesDPGMM``, ``SLDS``).
+        The change-point stage (``PointDPGMM``, ``BayesDPGMM``, ``ARHMM``, ``SLDS``).
     clusterer : TransitionClusterer
         The nested transition-state clustering (``PointNestedClusterer`` or ``BayesNestedClusterer``).
     modality : "K", "Z" or "K+Z"
@@ -312,15 +312,50 @@ def load_fitted(path: str | Path) -> Segmenter:
         raise InputError(path, "no saved fit here", "pass the --out folder of a finished 'tscdl run'")
     try:
         with open(path, "rb") as fh:
-            saved = pickle.load(fh)
+            saved = _FitUnpickler(fh).load()
+    except _StaleFit as exc:
+        raise InputError(path, f"was saved by an older tscdl-bayes ({exc})", "refit it with 'tscdl run'") from None
     except Exception as exc:  # corrupt or foreign file
         raise InputError(path, f"cannot read the saved fit ({type(exc).__name__})", "rerun 'tscdl run'") from None
     if not isinstance(saved, dict) or saved.get("format") != 1:
         raise InputError(path, "is not a tscdl fit file", "pass the --out folder of a finished 'tscdl run'")
-    cls = {c.__name__: c for c in (Segmenter, TSCDL, BayesianTSC, SLDSTSC)}.get(saved["class"], Segmenter)
+    state = saved["state"]
+    name = saved["class"]
+    if type(state.get("changepoints_")).__name__ == "ARHMM":  # an AR-HMM fit saved when it was called "slds"
+        name = "ARHMMTSC" if name == "SLDSTSC" else name
+        if state.get("name") == "slds":
+            state["name"] = "arhmm"
+    cls = {c.__name__: c for c in (Segmenter, TSCDL, BayesianTSC, ARHMMTSC, SLDSTSC)}.get(name, Segmenter)
     obj = cls.__new__(cls)
-    obj.__dict__.update(saved["state"])
+    obj.__dict__.update(state)
     return obj
+
+
+class _StaleFit(Exception):
+    """A saved fit refers to a class this version no longer has."""
+
+
+class _FitUnpickler(pickle.Unpickler):
+    """Reads fit.pkl files of this and earlier versions.
+
+    Before the latent-state SLDS existed, the autoregressive HMM was shipped as ``slds``: its fits refer to
+    ``tscdl_bayes.changepoints.slds.SLDS`` (and ``slds_init``). Those names now load as the AR-HMM they are; the
+    new SLDS lives in ``tscdl_bayes.changepoints.slds.model``, so the old module path is unambiguous.
+    """
+
+    _MOVED = {"tscdl_bayes.changepoints.slds": "tscdl_bayes.changepoints.arhmm",
+              "tscdl_bayes.changepoints.slds_init": "tscdl_bayes.changepoints.arhmm_init"}
+    _RENAMED = {("tscdl_bayes.changepoints.arhmm", "SLDS"): "ARHMM"}
+
+    def find_class(self, module: str, name: str):
+        module = self._MOVED.get(module, module)
+        name = self._RENAMED.get((module, name), name)
+        try:
+            return super().find_class(module, name)
+        except (ImportError, AttributeError) as exc:
+            if module.startswith("tscdl_bayes"):
+                raise _StaleFit(f"no {module}.{name}") from None
+            raise exc
 
 
 class TSCDL(Segmenter):
@@ -402,6 +437,13 @@ class BayesianTSC(_PresetSegmenter):
     (the ``bayes-dpgmm`` preset's settings; any Segmenter keyword overrides them)."""
 
     preset = "bayes-dpgmm"
+
+
+class ARHMMTSC(_PresetSegmenter):
+    """TSC with the autoregressive HMM (switching VAR(1) on the recorded states) as its change-point model (the
+    ``arhmm`` preset's settings; any Segmenter keyword overrides them)."""
+
+    preset = "arhmm"
 
 
 class SLDSTSC(_PresetSegmenter):

@@ -2,7 +2,10 @@
 
 - ``point``  the paper's DP-GMM over stacked windows, by scikit-learn (the point estimate)
 - ``dpgmm``  the same mixture as a Pyro model fitted by SVI, with enumerated assignments
-- ``slds``   an explicit switching linear dynamical system (sticky HDP-HMM prior), exact regime marginals
+- ``arhmm``  an autoregressive HMM: switching linear dynamics on the recorded states (sticky HDP-HMM prior), exact
+             regime marginals
+- ``slds``   a switching linear dynamical system: a latent state seen through sensor noise, moment-matched (GPB2)
+             regime marginals
 """
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior

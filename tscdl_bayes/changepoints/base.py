@@ -107,7 +107,7 @@ class RegimePosterior:
 
 
 class ChangepointModel:
-    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``slds.py``).
+    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``arhmm.py``, ``slds/``).
 
     Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in
     scikit-learn, so ``get_params``/``set_params``/``clone`` round-trip) and implement:
@@ -122,7 +122,7 @@ class ChangepointModel:
     ArviZ export, and fill ``diagnostics_`` (ELBO traces per restart, converged flag, steps, seconds).
     """
 
-    #: short name used in reports ("tscdl-point", "bayes-dpgmm", "slds")
+    #: short name used in reports ("tscdl-point", "bayes-dpgmm", "arhmm", "slds")
     name = "base"
 
     def fit(self, space: StateSpace) -> "ChangepointModel":  # pragma: no cover - interface

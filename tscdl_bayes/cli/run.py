@@ -20,7 +20,8 @@ condition with --synthetic) and scores the result against the true transitions.
 Models (presets in models/, or a path to your own .toml):
   tscdl-point   the paper's TSC-DL point estimate (scikit-learn DP-GMMs, Algorithm 1)
   bayes-dpgmm   the same mixtures as Pyro models: every transition gets P(exists) and a credible interval
-  slds          an explicit switching linear dynamical system (sticky HDP-HMM prior) as the change-point model
+  arhmm         an autoregressive HMM: switching linear dynamics on the recorded states (sticky HDP-HMM prior)
+  slds          a switching linear dynamical system: a latent state seen through sensor noise (sticky HDP-HMM prior)
 
 Outputs: transitions.csv (one row per transition; 1-based frames, a transition at f is the last frame before the
 regime changes), clusters.csv, frames.csv, summary.json (settings, metrics when labels exist, run time),
@@ -34,7 +35,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
     p.add_argument("--model", default="tscdl-point", metavar="NAME",
-                   help="preset name (tscdl-point, bayes-dpgmm, slds) or path to a .toml (default tscdl-point)")
+                   help="preset name (tscdl-point, bayes-dpgmm, arhmm, slds) or path to a .toml (default tscdl-point)")
     p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
                    help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")

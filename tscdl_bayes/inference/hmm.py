@@ -1,7 +1,7 @@
 """Exact inference in a discrete hidden Markov chain, in log space: filtering, smoothing, Viterbi, FFBS.
 
 Pure torch functions on plain tensors (no model, no param store), returning NamedTuples. They serve the switching
-linear dynamical system of :mod:`tscdl_bayes.changepoints.slds` (paper Section III-A: each step of a demonstration
+linear dynamical system of :mod:`tscdl_bayes.changepoints.arhmm` (paper Section III-A: each step of a demonstration
 follows one of K linear regimes, and the regime sequence is a Markov chain), but know nothing about it: a model turns
 its parameters into the three inputs below.
 

@@ -3,7 +3,7 @@
 Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets). Groups:
 
 - ``posterior`` (chain = 1, draw = S): the change-point model's globals (``global_draws``: stick weights, component
-  means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the SLDS), the transition-state
+  means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the AR-HMM and SLDS), the transition-state
   mixture's globals (prefixed ``ts_``), and from the S joint regime-path draws: per cluster ``cluster_survives``
   and ``cluster_coverage``, per predicted transition (dim ``transition_id``, e.g. ``demo01:K2@22``)
   ``transition_time`` (frame, 1-based; NaN in draws without it) and ``transition_exists``.

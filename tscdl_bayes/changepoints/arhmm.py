@@ -1,7 +1,8 @@
-"""A switching linear dynamical system with a sticky HDP-HMM prior, fitted in Pyro (paper Section III-A, made explicit).
+"""An autoregressive HMM (a switching VAR(1) on the recorded states) with a sticky HDP-HMM prior, in Pyro (paper III-A).
 
 The paper defines transitions through a switched linear system x(t+1) = A_i x(t) + W(t) and finds them with a DP-GMM
-over stacked windows (Moldovan's duality). This model writes the SLDS down and sums the regime sequence out exactly::
+over stacked windows (Moldovan's duality). This model writes the switched system down on the recorded states themselves
+(no latent state, no sensor noise: :mod:`tscdl_bayes.changepoints.slds` adds both) and sums the regimes out exactly::
 
     beta ~ GEM(gamma), truncated at K            stick-breaking weights of the regimes (weak-limit HDP)
     pi0 ~ Dir(alpha beta)                         regime "before" the first step (Pyro's DiscreteHMM convention)
@@ -21,7 +22,7 @@ The chain is marginalised by ``pyro.distributions.DiscreteHMM`` (time-varying em
 (demo, T-1, K); demos of different lengths are padded and the padded steps masked out of the emissions, which leaves
 the marginal likelihood unchanged). The globals are fitted by SVI with a mean-field guide (TraceMeanField_ELBO:
 analytic KL terms), started from k-means + per-cluster least squares + sticky hard EM + evidence merges
-(:mod:`tscdl_bayes.changepoints.slds_init`), with restarts and a decaying learning rate
+(:mod:`tscdl_bayes.changepoints.arhmm_init`), with restarts and a decaying learning rate
 (:mod:`tscdl_bayes.inference.svi`); the guide's Gaussian locations are learned in whitened units around that start
 (one Adam step moves each by about ``lr`` posterior sds, whatever the data size or dimension). Or, for small problems,
 by NUTS (``inference="nuts"``), started at the same point, to validate the SVI posterior.
@@ -50,13 +51,13 @@ from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
 from pyro.infer.autoguide.initialization import init_to_value
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.changepoints.slds_init import RegimeInit, initial_regimes
+from tscdl_bayes.changepoints.arhmm_init import RegimeInit, initial_regimes
 from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
 from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
 from tscdl_bayes.states import StateSpace, stack_windows
 
-__all__ = ["SLDS", "Steps", "slds_emission", "first_step_logits"]
+__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits"]
 
 _TINY = 1e-30
 
@@ -114,7 +115,7 @@ class Steps(NamedTuple):
         return cls(x_prev, x_next, mask, n)
 
 
-class SLDS(ChangepointModel):
+class ARHMM(ChangepointModel):
     """Sticky HDP-HMM switching linear dynamical system (module docstring) behind the change-point contract.
 
     Parameters
@@ -132,7 +133,7 @@ class SLDS(ChangepointModel):
     inference : ``"svi"`` or ``"nuts"`` (small problems; validates the SVI posterior)
     num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
     restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
-    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``slds_init``)
+    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm_init``)
     nuts_samples, nuts_warmup, nuts_max_tree_depth : NUTS settings
     dtype : ``"float32"`` (SVI speed) or ``"float64"``; posteriors are always computed in float64
     progress : show progress bars (None: when interactive)
@@ -142,7 +143,7 @@ class SLDS(ChangepointModel):
     None after SVI), ``init_`` (the RegimeInit the kept fit started from), ``dim_``, ``diagnostics_``.
     """
 
-    name = "slds"
+    name = "arhmm"
 
     def __init__(
         self,
@@ -342,7 +343,7 @@ class SLDS(ChangepointModel):
             raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         return getattr(torch, self.dtype)
 
-    def fit(self, space: StateSpace) -> "SLDS":
+    def fit(self, space: StateSpace) -> "ARHMM":
         if self.n_regimes < 2:
             raise ValueError(f"n_regimes must be >= 2, got {self.n_regimes}")
         start = time.perf_counter()

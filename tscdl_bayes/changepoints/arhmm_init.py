@@ -1,4 +1,4 @@
-"""Initial regimes for the SLDS (:mod:`tscdl_bayes.changepoints.slds`): k-means, least squares, sticky hard EM, merges.
+"""Initial regimes for the AR-HMM (:mod:`tscdl_bayes.changepoints.arhmm`): k-means, least squares, sticky hard EM, merges.
 
 SVI from random values finds poor local optima for a switching system; this gives it a good start, in four steps:
 

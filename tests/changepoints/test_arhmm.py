@@ -1,4 +1,4 @@
-"""The sticky HDP-HMM SLDS: recovery on known switched systems, exactness on a tiny case, the contract's plumbing."""
+"""The sticky HDP-HMM AR-HMM: recovery on known switched systems, exactness on a tiny case, the contract's plumbing."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from scipy.stats import multivariate_normal
 from sklearn.metrics import adjusted_rand_score
 
 from tscdl_bayes.changepoints.base import RegimePosterior
-from tscdl_bayes.changepoints.slds import SLDS, Steps, first_step_logits
+from tscdl_bayes.changepoints.arhmm import ARHMM, Steps, first_step_logits
 from tscdl_bayes.data.synthetic_slds import FLICKER_NOISE, make_slds
 from tscdl_bayes.inference.svi import ConvergenceWarning
 from tscdl_bayes.states import build_states
@@ -52,7 +52,7 @@ def rotational():
     task = make_slds(8, n_regimes=3, dim=4, n_switches=3, noise=0.1, seed=0)
     fit_demos = task.demos[:6]
     space = build_states(fit_demos, "K")
-    model = SLDS(random_state=0, **FAST).fit(space)
+    model = ARHMM(random_state=0, **FAST).fit(space)
     return task, space, model
 
 
@@ -60,7 +60,7 @@ def rotational():
 def flicker():
     task = make_slds(6, n_regimes=3, dim=4, n_switches=3, noise=FLICKER_NOISE, seed=1)
     space = build_states(task.demos, "K")
-    model = SLDS(random_state=0, **FAST).fit(space)
+    model = ARHMM(random_state=0, **FAST).fit(space)
     return task, space, model
 
 
@@ -132,11 +132,11 @@ def test_flicker_condition_makes_a_window_mixture_flicker(flicker):
 
 
 # -- exactness on a tiny case ---------------------------------------------------------------------------------------
-def _tiny_model(noise: str) -> SLDS:
+def _tiny_model(noise: str) -> ARHMM:
     """An SLDS with hand-set variational parameters (no fit): K = 3 regimes in 2-d."""
     K, d, r = 3, 2, 1
     g = torch.Generator().manual_seed(0)
-    m = SLDS(n_regimes=K, noise=noise, noise_rank=r)
+    m = ARHMM(n_regimes=K, noise=noise, noise_rank=r)
     m.dim_ = d
     params = {
         "v_c1": torch.rand(K - 1, generator=g) + 0.5,
@@ -232,8 +232,8 @@ def test_same_seed_same_output(tiny_space, noise):
     kw = dict(n_regimes=4, noise=noise, restarts=1, num_steps=120, min_steps=100, progress=False, random_state=7)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # a short run; only reproducibility is tested here
-        a = SLDS(**kw).fit(space)
-        b = SLDS(**kw).fit(space)
+        a = ARHMM(**kw).fit(space)
+        b = ARHMM(**kw).fit(space)
     for k in a.params_:
         assert torch.equal(a.params_[k], b.params_[k]), k
     pa, pb = a.posterior(space, n_draws=5, seed=1), b.posterior(space, n_draws=5, seed=1)
@@ -301,7 +301,7 @@ def test_global_draws_and_diagnostics(rotational):
 def test_nuts_smoke_agrees_with_svi(tiny_space):
     task, space = tiny_space
     small = space.transform(task.demos[:2])
-    nuts = SLDS(n_regimes=2, inference="nuts", nuts_samples=25, nuts_warmup=25, nuts_max_tree_depth=4, random_state=0)
+    nuts = ARHMM(n_regimes=2, inference="nuts", nuts_samples=25, nuts_warmup=25, nuts_max_tree_depth=4, random_state=0)
     nuts.fit(small)
     assert nuts.params_ is None and nuts.samples_["A"].shape == (25, 2, 2, 2)
     post = nuts.posterior(small, n_draws=8, seed=0)
@@ -310,7 +310,7 @@ def test_nuts_smoke_agrees_with_svi(tiny_space):
     assert _boundary_f1(found, {k: task.truth[k] for k in small.ids}, tol=2) == 1.0
     g = nuts.global_draws(n_draws=20, seed=0)
     assert g["A"][0].shape == (20, 2, 2, 2)
-    svi = SLDS(n_regimes=2, restarts=1, progress=False, random_state=0).fit(small)
+    svi = ARHMM(n_regimes=2, restarts=1, progress=False, random_state=0).fit(small)
     gs = svi.global_draws(200, seed=0)
     # the two posteriors agree within their spread (regimes carry the same labels: both start from one init)
     for name in ("A", "b", "noise_sd"):
@@ -327,7 +327,7 @@ def test_paper_synthetic_task_control_noise():
 
     task = synthesize(5, control_noise=0.25, seed=1)
     space = build_states(task.demos, "K")
-    model = SLDS(random_state=1, progress=False).fit(space)
+    model = ARHMM(random_state=1, progress=False).fit(space)
     post = model.posterior(space, n_draws=20, seed=0)
     found = _map_change_points(post, space.ids)
     hits = total = far = n_found = 0
