@@ -36,6 +36,7 @@ CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "arhmm": "tscdl_bayes.changepoints.arhmm:ARHMM",
+    "slds": "tscdl_bayes.changepoints.slds.model:SLDS",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

@@ -1,0 +1,298 @@
+"""The latent-state SLDS: its switching Kalman filters against brute force over every regime path, funsor and the
+AR-HMM limit; the model's plumbing (posterior contract, pickling, determinism, a small recovery)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from tscdl_bayes.changepoints.arhmm import ARHMM, Steps, first_step_logits, slds_emission
+from tscdl_bayes.changepoints.slds import SLDS
+from tscdl_bayes.changepoints.slds.inference import (
+    gpb2_filter,
+    imm_filter,
+    kalman_log_likelihood,
+    kalman_update,
+    pairwise_chain,
+)
+from tscdl_bayes.data.synthetic_slds import make_slds
+from tscdl_bayes.inference.hmm import hmm_smoother
+from tscdl_bayes.states import build_states
+
+DT = torch.float64
+
+
+def _problem(K: int, r: float, seed: int, m: int = 2):
+    """Rotational regimes (|eig| = 0.95) with offsets, sticky chain, sensor noise sd r."""
+    g = torch.Generator().manual_seed(seed)
+    angles = torch.rand(K, generator=g, dtype=DT)
+    A = torch.stack([0.95 * torch.tensor([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]], dtype=DT)
+                     for a in angles])
+    b = 0.5 * torch.randn(K, m, generator=g, dtype=DT)
+    Q = torch.diag_embed(0.1 * torch.rand(K, m, generator=g, dtype=DT) + 0.02)
+    R = torch.full((m,), r**2, dtype=DT)
+    P = torch.full((K, K), 0.2 / (K - 1), dtype=DT)
+    P.fill_diagonal_(0.8)
+    pi0 = torch.full((K,), 1.0 / K, dtype=DT)
+    return pi0, P, A, b, Q, R
+
+
+def _simulate(pi0, P, A, b, Q, R, T: int, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    first = first_step_logits(pi0, P).exp()
+    z = int(torch.multinomial(first, 1, generator=g))
+    s = torch.randn(A.shape[-1], generator=g, dtype=DT)
+    ys = [s + R.sqrt() * torch.randn(len(R), generator=g, dtype=DT)]
+    for t in range(T - 1):
+        if t > 0:
+            z = int(torch.multinomial(P[z], 1, generator=g))
+        s = A[z] @ s + b[z] + torch.linalg.cholesky(Q[z]) @ torch.randn(len(s), generator=g, dtype=DT)
+        ys.append(s + R.sqrt() * torch.randn(len(R), generator=g, dtype=DT))
+    return torch.stack(ys)[None]  # (1, T, m)
+
+
+def _brute_force(y, pi0, P, A, b, Q, R):
+    """Exact log p(y) and p(z_t = k | y) by a Kalman filter on each of the K^(T-1) regime paths."""
+    K, T = A.shape[0], y.shape[1]
+    paths = torch.tensor(list(itertools.product(range(K), repeat=T - 1)))
+    lf, lP = first_step_logits(pi0, P), P.log()
+    log_prior = lf[paths[:, 0]] + lP[paths[:, :-1], paths[:, 1:]].sum(-1)
+    log_joint = log_prior + kalman_log_likelihood(y[0], paths, A, b, Q, R)
+    log_marginal = log_joint.logsumexp(0)
+    w = (log_joint - log_marginal).exp()
+    marginals = torch.stack([torch.stack([w[paths[:, t] == k].sum() for k in range(K)]) for t in range(T - 1)])
+    return log_marginal, marginals
+
+
+def _gpb2_posterior(y, pi0, P, A, b, Q, R):
+    f = gpb2_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    init, trans, ll = pairwise_chain(first_step_logits(pi0, P), P.log(), f.first, f.pairwise)
+    return f.log_marginal[0], hmm_smoother(init, trans, ll).smoothed[0]
+
+
+def _imm_posterior(y, pi0, P, A, b, Q, R):
+    f = imm_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    return f.log_marginal[0], hmm_smoother(first_step_logits(pi0, P), P.log(), f.emissions).smoothed[0]
+
+
+CASES = [(K, r, seed) for K, r in ((2, 0.3), (3, 0.3), (2, 1.0), (3, 0.1)) for seed in range(4)]
+
+
+def test_kalman_log_likelihood_is_the_joint_gaussian_density():
+    """The brute-force reference itself: log p(y | z) equals the density of y under its joint Gaussian law."""
+    pi0, P, A, b, Q, R = _problem(2, 0.3, 0)
+    T, m = 5, 2
+    path = torch.tensor([0, 1, 1, 0])
+    y = _simulate(pi0, P, A, b, Q, R, T, 1)[0]
+    # s = (s(0), w_0, ..., w_{T-2}) mapped linearly, plus offsets; y = s + v
+    M = torch.zeros(T * m, T * m, dtype=DT)
+    M[:m, :m] = torch.eye(m, dtype=DT)
+    mu = torch.zeros(T * m, dtype=DT)
+    for t in range(T - 1):
+        k, now, nxt = path[t], slice(t * m, (t + 1) * m), slice((t + 1) * m, (t + 2) * m)
+        M[nxt] = A[k] @ M[now]
+        M[nxt, nxt] += torch.linalg.cholesky(Q[k])
+        mu[nxt] = A[k] @ mu[now] + b[k]
+    cov = M @ M.T + torch.diag(R.repeat(T))
+    exact = torch.distributions.MultivariateNormal(mu, cov).log_prob(y.reshape(-1))
+    assert float(kalman_log_likelihood(y, path, A, b, Q, R)) == pytest.approx(float(exact), abs=1e-9)
+
+
+def test_sequential_and_joint_kalman_updates_agree():
+    from tscdl_bayes.changepoints.slds.inference import _kalman_update_joint
+
+    g = torch.Generator().manual_seed(0)
+    m, n = 3, 4
+    L = torch.randn(m, m, generator=g, dtype=DT)
+    mean, cov = torch.randn(m, generator=g, dtype=DT), L @ L.T + 0.1 * torch.eye(m, dtype=DT)
+    C, d = torch.randn(n, m, generator=g, dtype=DT), torch.randn(n, generator=g, dtype=DT)
+    y, R = torch.randn(n, generator=g, dtype=DT), torch.rand(n, generator=g, dtype=DT) + 0.1
+    for a, b in zip(kalman_update(mean, cov, y, C, d, R), _kalman_update_joint(mean, cov, y, C, d, R)):
+        assert torch.allclose(a, b, atol=1e-10)
+
+
+def test_gpb2_and_imm_against_brute_force_on_tiny_problems():
+    """K = 2-3, T = 8, data from the model: the moment-matched filters' log p(y) and regime marginals against the
+    exact sums over all K^(T-1) paths. Stated tolerances (measured: GPB2 log p(y) within 0.012 nats, mean max-abs
+    marginal error 0.05; IMM 0.09 nats and 0.09)."""
+    errs = []
+    for K, r, seed in CASES:
+        prob = _problem(K, r, seed)
+        y = _simulate(*prob, T=8, seed=100 + seed)
+        exact_lm, exact_marg = _brute_force(y, *prob)
+        g_lm, g_marg = _gpb2_posterior(y, *prob)
+        i_lm, i_marg = _imm_posterior(y, *prob)
+        errs.append([abs(float(g_lm - exact_lm)), float((g_marg - exact_marg).abs().max()),
+                     abs(float(i_lm - exact_lm)), float((i_marg - exact_marg).abs().max())])
+    errs = np.array(errs)
+    assert errs[:, 0].max() < 0.03, errs[:, 0]
+    assert errs[:, 2].max() < 0.15, errs[:, 2]
+    assert errs[:, 1].mean() < 0.08 and errs[:, 1].max() < 0.35, errs[:, 1]
+    assert errs[:, 3].mean() < 0.15, errs[:, 3]
+    assert errs[:, 0].mean() < errs[:, 2].mean() and errs[:, 1].mean() < errs[:, 3].mean()  # why GPB2 smooths
+
+
+def test_without_sensor_noise_the_slds_is_the_arhmm():
+    """R -> 0: every Gaussian collapses onto y(t), and both filters' evidence tables become the AR-HMM's
+    log N(y(t+1); A_k y(t) + b_k, Q_k), whatever the regime before the step; marginals are then exact."""
+    pi0, P, A, b, Q, _ = _problem(3, 0.0, 2)
+    R = torch.full((2,), 1e-12, dtype=DT)
+    y = _simulate(pi0, P, A, b, Q, R, 7, 5)
+    sd = Q.diagonal(dim1=-2, dim2=-1).sqrt()
+    ar = slds_emission(y[:, :-1], A, b, sd, None, floor=0.0).log_prob(y[:, 1:].unsqueeze(-2))  # (1, T-1, K)
+    f = imm_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    assert torch.allclose(f.emissions, ar, atol=1e-5)
+    g = gpb2_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    assert torch.allclose(g.first, ar[:, 0], atol=1e-5)
+    assert torch.allclose(g.pairwise, ar[:, 1:].unsqueeze(-2).expand_as(g.pairwise), atol=1e-5)
+    exact_lm, exact_marg = _brute_force(y, pi0, P, A, b, Q, R)
+    g_lm, g_marg = _gpb2_posterior(y, pi0, P, A, b, Q, R)
+    assert float(g_lm) == pytest.approx(float(exact_lm), abs=1e-5)
+    assert torch.allclose(g_marg, exact_marg, atol=1e-6)
+
+
+def test_padding_leaves_each_demo_unchanged():
+    prob = _problem(2, 0.3, 1)
+    y_long = _simulate(*prob, T=8, seed=3)
+    y_short = _simulate(*prob, T=5, seed=4)
+    y = torch.cat([y_long, torch.cat([y_short, torch.zeros(1, 3, 2, dtype=DT)], 1)], 0)
+    mask = torch.tensor([[True] * 8, [True] * 5 + [False] * 3])
+    lf, lP = first_step_logits(prob[0], prob[1]), prob[1].log()
+    for fn in (gpb2_filter, imm_filter):
+        both = fn(y, mask, lf, lP, *prob[2:])
+        alone = fn(y_short, None, lf, lP, *prob[2:])
+        assert float(both.log_marginal[1]) == pytest.approx(float(alone.log_marginal[0]), abs=1e-10)
+        assert float(both.log_marginal[0]) == pytest.approx(float(fn(y_long, None, lf, lP, *prob[2:]).log_marginal[0]),
+                                                            abs=1e-10)
+
+
+def _funsor_log_prob(y, pi0, P, A, b, Q, R, exact: bool):
+    """log p(y) by funsor's SwitchingLinearHMM. Its class[0] is the regime before the first step (pi0, as in
+    DiscreteHMM), class[t+1] drives step t, states are row vectors (y @ A'), and the first frame is not observed:
+    it enters as the Kalman posterior of s(0) given y(0), whose evidence is added."""
+    from funsor.pyro.hmm import SwitchingLinearHMM
+    from pyro.distributions import MultivariateNormal as MVN
+
+    K, m = A.shape[0], A.shape[-1]
+    n = y.shape[1] - 1
+    mean, cov, log_y0 = kalman_update(torch.zeros(m, dtype=DT), torch.eye(m, dtype=DT), y[0, 0], None, None, R)
+    hmm = SwitchingLinearHMM(
+        pi0.log(), MVN(mean.expand(K, m), cov.expand(K, m, m)),
+        P.log().expand(n, K, K), A.transpose(-1, -2).expand(n, K, m, m), MVN(b.expand(n, K, m), Q.expand(n, K, m, m)),
+        torch.eye(m, dtype=DT).expand(n, K, m, m), MVN(torch.zeros(n, K, m, dtype=DT), torch.diag_embed(R.expand(n, K, m))),
+        exact=exact,
+    )
+    return hmm.log_prob(y[0, 1:]) + log_y0
+
+
+def test_funsor_exact_is_the_brute_force_and_its_moment_matching_is_no_closer_than_gpb2():
+    funsor = pytest.importorskip("funsor")
+    funsor.set_backend("torch")
+    mm_errs, g_errs = [], []
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(DT)  # funsor builds some identity matrices in the default dtype
+    try:
+        _compare_with_funsor(mm_errs, g_errs)
+    finally:
+        torch.set_default_dtype(default)
+    assert max(g_errs) < 0.03 and np.mean(g_errs) <= np.mean(mm_errs) + 1e-3, (g_errs, mm_errs)
+
+
+def _compare_with_funsor(mm_errs, g_errs):
+    for K, r, seed in CASES[:6]:
+        prob = _problem(K, r, seed)
+        y = _simulate(*prob, T=6, seed=100 + seed)
+        exact_lm, _ = _brute_force(y, *prob)
+        assert float(_funsor_log_prob(y, *prob, exact=True)) == pytest.approx(float(exact_lm), abs=1e-6)
+        mm_errs.append(abs(float(_funsor_log_prob(y, *prob, exact=False) - exact_lm)))
+        g_errs.append(abs(float(_gpb2_posterior(y, *prob)[0] - exact_lm)))
+
+
+# -- the model ------------------------------------------------------------------------------------------------------
+def _noisy_task(n_demos=3, seed=0):
+    """The paper's synthetic task under its sensor-noise condition (variance 0.25 on every recorded coordinate)."""
+    from tscdl_bayes.data.synthetic import synthesize
+
+    return synthesize(n_demos, seed=seed, sensor_noise=0.25)
+
+
+FAST = dict(n_regimes=6, a_scale=0.01, filter="imm", restarts=1, num_steps=150, min_steps=60, progress=False)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    task = _noisy_task()
+    space = build_states(task.demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SLDS(random_state=0, **FAST).fit(space)
+    return task, space, model
+
+
+def test_posterior_keeps_the_contract_and_finds_the_switch(fitted):
+    task, space, model = fitted
+    post = model.posterior(space, n_draws=8, seed=0)
+    assert post.n_draws == 8 and post.n_regimes == FAST["n_regimes"]
+    for i, x in enumerate(space.states):
+        n = len(x) - 1
+        assert list(post.frames[i]) == list(range(1, n + 1))
+        assert post.paths[i].shape == (8, n) and post.marginals[i].shape == (n, FAST["n_regimes"])
+        assert np.allclose(post.marginals[i].sum(1), 1.0)
+        assert np.all((post.p_transition[i] >= 0) & (post.p_transition[i] <= 1))
+        # every true transition carries P(transition) mass within +-3 frames; few transitions elsewhere
+        truth = task.truth[task.demos.ids[i]]
+        near = [post.p_transition[i][np.abs(post.frames[i][:-1] - t) <= 3].sum() for t in truth]
+        assert min(near) >= 0.6, (truth, near)
+        assert 3.0 <= post.p_transition[i].sum() <= 6.0
+    g = model.global_draws(5, seed=0)
+    assert g["obs_noise_sd"][0].shape == (5, 2) and g["obs_noise_sd"][1] == ("state",)
+    assert np.all(g["obs_noise_sd"][0] > 0)
+    assert model.diagnostics_["inference"] == "svi" and np.isfinite(model.diagnostics_["final_elbo"][0])
+
+
+def test_sensor_noise_is_learned_near_its_true_size(fitted):
+    task, space, model = fitted
+    r = np.exp(model.params_["r_loc"].numpy())
+    # the recorded coordinates carry noise of sd 0.5 (variance 0.25), in standardised units 0.5 / sd(coordinate)
+    raw = np.concatenate([d.kinematics for d in task.demos])
+    true = 0.5 / raw.std(0)
+    assert np.all(np.abs(np.log(r / true)) < np.log(1.5)), (r, true)
+
+
+def test_pickles_and_is_deterministic(fitted):
+    _, space, model = fitted
+    clone = pickle.loads(pickle.dumps(model))
+    a = model.posterior(space, n_draws=4, seed=3)
+    b = clone.posterior(space, n_draws=4, seed=3)
+    for pa, pb in zip(a.paths, b.paths):
+        assert np.array_equal(pa, pb)
+    assert type(clone).__module__ == "tscdl_bayes.changepoints.slds.model"
+
+
+def test_new_demos_of_other_width_are_refused(fitted):
+    _, _, model = fitted
+    with pytest.raises(ValueError, match="2-d"):
+        model.posterior(build_states(make_slds(2, dim=3, seed=0).demos, "K"), n_draws=1)
+
+
+def test_bad_filter_name_is_an_error():
+    with pytest.raises(ValueError, match="filter"):
+        SLDS(**{**FAST, "filter": "kalman"}).fit(build_states(_noisy_task(2).demos, "K"))
+
+
+def test_nuts_runs_on_a_small_problem():
+    space = build_states(_noisy_task(1, seed=1).demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        nuts = SLDS(n_regimes=2, inference="nuts", nuts_samples=6, nuts_warmup=6, nuts_max_tree_depth=2,
+                    random_state=0).fit(space)
+    assert nuts.samples_["r_sd"].shape == (6, 2)
+    post = nuts.posterior(space, n_draws=4, seed=0)
+    assert post.n_draws == 4
+    assert "obs_noise_sd" in nuts.global_draws(3)

@@ -1,0 +1,10 @@
+"""The switching linear dynamical system: ``model.py`` (the Pyro model and its change-point class), ``inference.py``
+(pure torch switching Kalman filters: GPB2, IMM, and the exact Kalman filter of one regime path).
+
+The class lives in :mod:`tscdl_bayes.changepoints.slds.model` (its pickles name that module), so the old path
+``tscdl_bayes.changepoints.slds.SLDS`` of pre-rename AR-HMM fits stays unambiguous (see ``segmenter.load_fitted``).
+"""
+
+from tscdl_bayes.changepoints.slds.model import SLDS
+
+__all__ = ["SLDS"]

@@ -1,0 +1,315 @@
+"""Filtering in a switching linear dynamical system: exact per regime path, moment-matched (IMM) over regimes.
+
+Pure torch functions on plain tensors (no model, no param store), in the style of dynamax. The model
+(:mod:`tscdl_bayes.changepoints.slds.model`) is, for one demo with frames t = 0..T-1 (paper Section III-A with the
+state observed through sensor noise)::
+
+    s(0) ~ N(s0_mean, s0_cov)
+    s(t+1) = A_{z_t} s(t) + b_{z_t} + w_t,   w_t ~ N(0, Q_{z_t})        step t = 0..T-2, driven by regime z_t
+    y(t)   = C s(t) + d + v_t,               v_t ~ N(0, diag(R))       frame t = 0..T-1
+
+Summing over the K^(T-1) regime paths is exponential; :func:`imm_filter` keeps one Gaussian per regime and
+moment-matches their mixture before each step (the interacting multiple model filter, Blom & Bar-Shalom 1988: the
+GPB2 approximation at K, not K^2, Kalman updates per step). Its by-product is a table of per-step, per-regime
+emission log-likelihoods
+
+    e[t, k] = log p(y(t+1) | z_t = k, y(0..t))   (under the moment-matched predictive of s(t))
+
+with which the regime chain is an ordinary HMM: :mod:`tscdl_bayes.inference.hmm` then gives smoothed marginals,
+pairwise marginals, FFBS path draws and Viterbi exactly as for the AR-HMM, and the HMM's forward pass reproduces the
+IMM filter's weights and marginal likelihood. As R -> 0 every Gaussian collapses onto y(t) and e[t, k] becomes the
+AR-HMM's log N(y(t+1); A_k y(t) + b_k, Q_k): the two models then agree exactly.
+
+:func:`kalman_log_likelihood` is the exact log p(y | z) for one given regime path (a Kalman filter with
+time-varying parameters); summed over every path it is the brute-force reference of ``tests/changepoints``.
+
+Shapes: ``...`` is any batch shape (draws of the globals), D demos, T frames, K regimes, m latent and n observed
+dimensions. Demos of different lengths are padded at the end; ``mask`` (D, T) is True on real frames, and a padded
+step leaves the filter unchanged (e = 0 there).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+
+__all__ = ["IMMFilter", "imm_filter", "GPB2Filter", "gpb2_filter", "pairwise_chain", "kalman_log_likelihood", "kalman_update"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+class IMMFilter(NamedTuple):
+    """What :func:`imm_filter` returns.
+
+    emissions    : (..., D, T-1, K)  e[t, k] = log p(y(t+1) | z_t = k, y(0..t)); 0 on padded steps
+    log_marginal : (..., D)          log p(y(0..T-1)) under the moment-matched filter (includes log p(y(0)))
+    log_first    : (..., D)          log p(y(0)), the regime-free first frame
+    """
+
+    emissions: torch.Tensor
+    log_marginal: torch.Tensor
+    log_first: torch.Tensor
+
+
+def _observe(mean, cov, C, d):
+    """The predictive of y given s ~ N(mean, cov): (C mean + d, C cov C'); C None means the identity."""
+    if C is None:
+        y_mean, y_cov, cross = mean, cov, cov
+    else:
+        cross = cov @ C.transpose(-1, -2)  # cov C'
+        y_mean = (C @ mean.unsqueeze(-1)).squeeze(-1)
+        y_cov = C @ cross
+    if d is not None:
+        y_mean = y_mean + d
+    return y_mean, y_cov, cross
+
+
+def kalman_update(mean, cov, y, C, d, R):
+    """One Kalman measurement update of s ~ N(mean, cov) by y = C s + d + v, v ~ N(0, diag(R)).
+
+    mean (..., m), cov (..., m, m), y (..., n), C (..., n, m) or None (identity), d (..., n) or None, R (..., n).
+    Returns (posterior mean, posterior cov (symmetrised), log N(y; C mean + d, C cov C' + R)).
+    With R diagonal the n observed coordinates can be absorbed one at a time (sequential processing, exact): n
+    scalar updates of cheap elementwise ops, much faster than batched LAPACK calls on small matrices. Wide
+    observations (n > 8) take one Cholesky update instead.
+    """
+    if y.shape[-1] > _SEQUENTIAL_MAX:
+        return _kalman_update_joint(mean, cov, y, C, d, R)
+    n = y.shape[-1]
+    loglik = 0.0
+    for j in range(n):
+        if C is None:
+            Pc = cov[..., :, j]
+            pred = mean[..., j]
+        else:
+            c = C[..., j, :]
+            Pc = (cov * c.unsqueeze(-2)).sum(-1)
+            pred = (c * mean).sum(-1)
+        s = (Pc[..., j] if C is None else (c * Pc).sum(-1)) + R[..., j]
+        resid = y[..., j] - pred - (0.0 if d is None else d[..., j])
+        gain = Pc / s.unsqueeze(-1)
+        mean = mean + gain * resid.unsqueeze(-1)
+        cov = cov - gain.unsqueeze(-1) * Pc.unsqueeze(-2)
+        loglik = loglik - 0.5 * (resid * resid / s + s.log() + _LOG_2PI)
+    cov = 0.5 * (cov + cov.transpose(-1, -2))
+    return mean, cov, loglik
+
+
+_SEQUENTIAL_MAX = 8
+
+
+def _kalman_update_joint(mean, cov, y, C, d, R):
+    """:func:`kalman_update` by one Cholesky factorisation of the innovation covariance (Joseph form)."""
+    y_mean, y_cov, cross = _observe(mean, cov, C, d)
+    S = y_cov + torch.diag_embed(R)
+    L = torch.linalg.cholesky(S)
+    resid = (y - y_mean).unsqueeze(-1)
+    white = torch.linalg.solve_triangular(L, resid, upper=False)
+    loglik = -0.5 * (white.squeeze(-1) ** 2).sum(-1) - L.diagonal(dim1=-2, dim2=-1).log().sum(-1) - 0.5 * y.shape[-1] * _LOG_2PI
+    gain = torch.cholesky_solve(cross.transpose(-1, -2), L).transpose(-1, -2)  # cov C' S^-1, (..., m, n)
+    new_mean = mean + (gain @ resid).squeeze(-1)
+    m = mean.shape[-1]
+    eye = torch.eye(m, dtype=mean.dtype, device=mean.device)
+    IKC = eye - (gain if C is None else gain @ C)
+    new_cov = IKC @ cov @ IKC.transpose(-1, -2) + (gain * R.unsqueeze(-2)) @ gain.transpose(-1, -2)
+    new_cov = 0.5 * (new_cov + new_cov.transpose(-1, -2))
+    return new_mean, new_cov, loglik
+
+
+def _predict(mean, cov, A, b, Q):
+    """s' = A s + b + w, w ~ N(0, Q): (A mean + b, A cov A' + Q)."""
+    mean = (A @ mean.unsqueeze(-1)).squeeze(-1) + b
+    cov = A @ cov @ A.transpose(-1, -2) + Q
+    return mean, cov
+
+
+def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None, *,
+               first_per_demo: bool = False, count_from: torch.Tensor | None = None) -> IMMFilter:
+    """Moment-matched (IMM) forward filter over regimes; see the module docstring.
+
+    y (D, T, n) observations; mask (D, T) bool or None; log_first (..., K) log p(z_0); log_trans (..., K, K)
+    log p(z_{t+1} = j | z_t = i) at [i, j] (rows normalised here); A (..., K, m, m); b (..., K, m); Q (..., K, m, m);
+    R (..., n) observation noise variances; C (..., n, m) or None (identity, m = n); d (..., n) or None;
+    s0_mean (..., m) and s0_cov (..., m, m) the prior of s(0) (default N(0, I)).
+    ``first_per_demo``: log_first is (..., D, K), one start distribution per sequence. ``count_from`` (D,) int:
+    frames before it only condition the filter, and ``log_marginal`` is log p(y(c..T-1) | y(0..c-1)) (time blocks
+    with a burn-in, :meth:`SLDS._model`).
+    """
+    D, T, n = y.shape
+    K, m = A.shape[-3], A.shape[-1]
+    first_lead = log_first.shape[:-2] if first_per_demo else log_first.shape[:-1]
+    lead = torch.broadcast_shapes(first_lead, log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
+    dt = A.dtype
+    y = y.to(dt)
+    if mask is None:
+        mask = torch.ones(D, T, dtype=torch.bool)
+    if s0_mean is None:
+        s0_mean = torch.zeros(m, dtype=dt)
+    if s0_cov is None:
+        s0_cov = torch.eye(m, dtype=dt)
+    log_first = log_first - log_first.logsumexp(-1, keepdim=True)
+    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    # regime-level parameters broadcast over demos: (..., 1, K, ...)
+    A_, b_, Q_ = A.unsqueeze(-4), b.unsqueeze(-3), Q.unsqueeze(-4)
+    Cx = None if C is None else C.unsqueeze(-3).unsqueeze(-3)  # (..., 1, 1, n, m) over (demo, regime)
+    dx = None if d is None else d.unsqueeze(-2).unsqueeze(-2)
+    Rx = R.unsqueeze(-2).unsqueeze(-2)  # (..., 1, 1, n)
+    # frame 0: s(0) | y(0), one Gaussian for every regime
+    mean0 = s0_mean.expand(lead + (D, m))
+    cov0 = s0_cov.expand(lead + (D, m, m))
+    mean, cov, log_y0 = kalman_update(
+        mean0, cov0, y[:, 0], None if C is None else C.unsqueeze(-3), None if d is None else d.unsqueeze(-2),
+        R.unsqueeze(-2),
+    )
+    mean = mean.unsqueeze(-2).expand(lead + (D, K, m))
+    cov = cov.unsqueeze(-3).expand(lead + (D, K, m, m))
+    logw = None  # log p(z_{t-1} = k | y(0..t)), (..., D, K); undefined before the first step
+    counted = mask if count_from is None else mask & (torch.arange(T).unsqueeze(0) >= count_from.unsqueeze(-1))
+    total = torch.where(counted[:, 0], log_y0, torch.zeros_like(log_y0))
+    emissions = []
+    for t in range(T - 1):
+        live = mask[:, t + 1]  # (D,)
+        if logw is None:
+            log_pred = (log_first if first_per_demo else log_first.unsqueeze(-2)).expand(lead + (D, K))
+            mix_mean, mix_cov = mean, cov
+        else:
+            joint = logw.unsqueeze(-1) + log_trans.unsqueeze(-3)  # (..., D, i, k)
+            log_pred = joint.logsumexp(-2)
+            mu = (joint - log_pred.unsqueeze(-2)).exp()  # p(z_{t-1} = i | z_t = k, y(0..t))
+            mix_mean = torch.einsum("...ik,...im->...km", mu, mean)
+            diff = mean.unsqueeze(-2) - mix_mean.unsqueeze(-3)  # (..., D, i, k, m)
+            spread = cov.unsqueeze(-3) + diff.unsqueeze(-1) * diff.unsqueeze(-2)
+            mix_cov = torch.einsum("...ik,...ikab->...kab", mu, spread)
+        p_mean, p_cov = _predict(mix_mean, mix_cov, A_, b_, Q_)
+        new_mean, new_cov, e = kalman_update(p_mean, p_cov, y[:, t + 1].unsqueeze(-2), Cx, dx, Rx)
+        step = (log_pred + e).logsumexp(-1)
+        new_logw = log_pred + e - step.unsqueeze(-1)
+        lv = live.view((D,) + (1,))
+        e = torch.where(lv, e, torch.zeros_like(e))
+        total = total + torch.where(counted[:, t + 1], step, torch.zeros_like(step))
+        mean = torch.where(lv.unsqueeze(-1), new_mean, mean)
+        cov = torch.where(lv.unsqueeze(-1).unsqueeze(-1), new_cov, cov)
+        logw = new_logw if logw is None else torch.where(lv, new_logw, logw)
+        emissions.append(e)
+    if emissions:
+        table = torch.stack(emissions, dim=-2)
+    else:
+        table = torch.zeros(lead + (D, 0, K), dtype=dt)
+    return IMMFilter(table, total, log_y0)
+
+
+class GPB2Filter(NamedTuple):
+    """What :func:`gpb2_filter` returns.
+
+    first        : (..., D, K)          e_0[k] = log p(y(1) | z_0 = k, y(0))
+    pairwise     : (..., D, T-2, K, K)  e_t[i, k] = log p(y(t+1) | z_{t-1} = i, z_t = k, y(0..t)), t = 1..T-2 at
+                                        index t-1; 0 on padded steps
+    log_marginal : (..., D)             log p(y(0..T-1)) under the GPB2 approximation (includes log p(y(0)))
+    """
+
+    first: torch.Tensor
+    pairwise: torch.Tensor
+    log_marginal: torch.Tensor
+
+
+def gpb2_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None) -> GPB2Filter:
+    """Second-order generalised pseudo-Bayesian filter (GPB2; Bar-Shalom & Li 1993): K^2 Kalman updates per step.
+
+    For every pair (z_{t-1} = i, z_t = k) the Gaussian of s(t) given i is pushed through regime k and updated by
+    y(t+1); the K^2 results are then collapsed, by moment matching, onto one Gaussian per z_t. Arguments as for
+    :func:`imm_filter`. The pairwise table is what makes its smoother (:func:`pairwise_chain`) better than the IMM's:
+    the evidence of y(t+1) depends on the regime before the step as well as on the step's own.
+    """
+    D, T, n = y.shape
+    K, m = A.shape[-3], A.shape[-1]
+    lead = torch.broadcast_shapes(log_first.shape[:-1], log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
+    dt = A.dtype
+    y = y.to(dt)
+    if mask is None:
+        mask = torch.ones(D, T, dtype=torch.bool)
+    s0_mean = torch.zeros(m, dtype=dt) if s0_mean is None else s0_mean
+    s0_cov = torch.eye(m, dtype=dt) if s0_cov is None else s0_cov
+    log_first = log_first - log_first.logsumexp(-1, keepdim=True)
+    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    Cd = None if C is None else C.unsqueeze(-3)
+    dd = None if d is None else d.unsqueeze(-2)
+    mean, cov, total = kalman_update(s0_mean.expand(lead + (D, m)), s0_cov.expand(lead + (D, m, m)), y[:, 0], Cd, dd,
+                                     R.unsqueeze(-2))
+    if T < 2:
+        return GPB2Filter(torch.zeros(lead + (D, K), dtype=dt), torch.zeros(lead + (D, 0, K, K), dtype=dt), total)
+    # first step: one Gaussian, K regimes
+    p_mean, p_cov = _predict(mean.unsqueeze(-2), cov.unsqueeze(-3), A.unsqueeze(-4), b.unsqueeze(-3), Q.unsqueeze(-4))
+    mean, cov, e0 = kalman_update(p_mean, p_cov, y[:, 1].unsqueeze(-2), None if C is None else Cd.unsqueeze(-3),
+                                  None if d is None else dd.unsqueeze(-2), R.unsqueeze(-2).unsqueeze(-2))
+    live = mask[:, 1].view(D, 1)
+    e0 = torch.where(live, e0, torch.zeros_like(e0))
+    step = (log_first.unsqueeze(-2) + e0).logsumexp(-1)
+    total = total + torch.where(live[:, 0], step, torch.zeros_like(step))
+    logw = log_first.unsqueeze(-2) + e0 - step.unsqueeze(-1)  # (..., D, K)
+    A4, b4, Q4 = A.unsqueeze(-4).unsqueeze(-4), b.unsqueeze(-3).unsqueeze(-3), Q.unsqueeze(-4).unsqueeze(-4)
+    Cp = None if C is None else C.unsqueeze(-3).unsqueeze(-3).unsqueeze(-3)
+    dp = None if d is None else d.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
+    Rp = R.unsqueeze(-2).unsqueeze(-2).unsqueeze(-2)
+    pairs = []
+    for t in range(1, T - 1):
+        # (..., D, i, k, ...): s(t) | i pushed through regime k, updated by y(t+1)
+        p_mean, p_cov = _predict(mean.unsqueeze(-2), cov.unsqueeze(-3), A4, b4, Q4)
+        m_ik, P_ik, e = kalman_update(p_mean, p_cov, y[:, t + 1].view(D, 1, 1, n), Cp, dp, Rp)
+        joint = logw.unsqueeze(-1) + log_trans.unsqueeze(-3) + e  # (..., D, i, k)
+        col = joint.logsumexp(-2)  # (..., D, k)
+        step = col.logsumexp(-1)
+        wt = (joint - col.unsqueeze(-2)).exp()  # p(z_{t-1} = i | z_t = k, y(0..t+1))
+        new_mean = torch.einsum("...ik,...ikm->...km", wt, m_ik)
+        diff = m_ik - new_mean.unsqueeze(-3)
+        new_cov = torch.einsum("...ik,...ikab->...kab", wt, P_ik + diff.unsqueeze(-1) * diff.unsqueeze(-2))
+        live = mask[:, t + 1]
+        lv = live.view(D, 1)
+        pairs.append(torch.where(lv.unsqueeze(-1), e, torch.zeros_like(e)))
+        total = total + torch.where(live, step, torch.zeros_like(step))
+        logw = torch.where(lv, col - step.unsqueeze(-1), logw)
+        mean = torch.where(lv.unsqueeze(-1), new_mean, mean)
+        cov = torch.where(lv.unsqueeze(-1).unsqueeze(-1), new_cov, cov)
+    table = torch.stack(pairs, dim=-3) if pairs else torch.zeros(lead + (D, 0, K, K), dtype=dt)
+    return GPB2Filter(e0, table, total)
+
+
+def pairwise_chain(log_first, log_trans, first, pairwise):
+    """The regime chain of a GPB2 filter as the (initial, transition, log-likelihood) inputs of
+    :mod:`tscdl_bayes.inference.hmm`.
+
+    The approximate joint p(z, y) = p(z_0) exp(e_0[z_0]) prod_t P[z_{t-1}, z_t] exp(e_t[z_{t-1}, z_t]) is a Markov
+    chain with potentials psi_t[i, k] = P[i, k] exp(e_t[i, k]). Writing psi_t[i, k] = c_t[i] psi~_t[i, k] with
+    row-stochastic psi~_t moves the row sums c_t[i], which depend on z_{t-1} only, into step t-1's likelihood: the
+    same distribution, in the form hmm.py takes (it normalises transition rows). Returns (initial (..., D, K),
+    transition (..., D, T-2, K, K), log_likelihoods (..., D, T-1, K)).
+    """
+    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    psi = log_trans.unsqueeze(-3).unsqueeze(-4) + pairwise  # (..., D, T-2, i, k)
+    rows = psi.logsumexp(-1)  # (..., D, T-2, i)
+    ll = torch.cat([first.unsqueeze(-2), torch.zeros_like(first).unsqueeze(-2).expand(rows.shape)], dim=-2)
+    ll = ll + torch.cat([rows, torch.zeros_like(first).unsqueeze(-2)], dim=-2)
+    init = (log_first - log_first.logsumexp(-1, keepdim=True)).unsqueeze(-2).expand(first.shape)
+    return init, psi - rows.unsqueeze(-1), ll
+
+
+def kalman_log_likelihood(y, path, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None) -> torch.Tensor:
+    """Exact log p(y(0..T-1) | z = path) for one demo: a Kalman filter whose step t uses regime path[t].
+
+    y (T, n); path (..., T-1) int; A (K, m, m); b (K, m); Q (K, m, m); R (n,); C (n, m) or None; d (n,) or None.
+    Batched over the leading shape of ``path`` (e.g. every path of a brute-force enumeration). Returns (...).
+    """
+    T, n = y.shape
+    m = A.shape[-1]
+    lead = path.shape[:-1]
+    dt = A.dtype
+    mean = (torch.zeros(m, dtype=dt) if s0_mean is None else s0_mean).expand(lead + (m,))
+    cov = (torch.eye(m, dtype=dt) if s0_cov is None else s0_cov).expand(lead + (m, m))
+    mean, cov, total = kalman_update(mean, cov, y[0].to(dt).expand(lead + (n,)), C, d, R)
+    for t in range(T - 1):
+        k = path[..., t]
+        mean, cov = _predict(mean, cov, A[k], b[k], Q[k])
+        mean, cov, ll = kalman_update(mean, cov, y[t + 1].to(dt).expand(lead + (n,)), C, d, R)
+        total = total + ll
+    return total
