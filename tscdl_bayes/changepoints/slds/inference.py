@@ -177,11 +177,12 @@ def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mea
         else:
             joint = logw.unsqueeze(-1) + log_trans.unsqueeze(-3)  # (..., D, i, k)
             log_pred = joint.logsumexp(-2)
-            mu = (joint - log_pred.unsqueeze(-2)).exp()  # p(z_{t-1} = i | z_t = k, y(0..t))
-            mix_mean = torch.einsum("...ik,...im->...km", mu, mean)
-            diff = mean.unsqueeze(-2) - mix_mean.unsqueeze(-3)  # (..., D, i, k, m)
-            spread = cov.unsqueeze(-3) + diff.unsqueeze(-1) * diff.unsqueeze(-2)
-            mix_cov = torch.einsum("...ik,...ikab->...kab", mu, spread)
+            mu = (joint - log_pred.unsqueeze(-2)).exp().transpose(-1, -2)  # [k, i] = p(z_{t-1} = i | z_t = k, ...)
+            # moment matching through second moments: one (k x i) @ (i x m^2) product, no (i, k, m, m) tensor
+            mix_mean = mu @ mean
+            second = (cov + mean.unsqueeze(-1) * mean.unsqueeze(-2)).flatten(-2)
+            mix_cov = (mu @ second).unflatten(-1, (m, m)) - mix_mean.unsqueeze(-1) * mix_mean.unsqueeze(-2)
+            mix_cov = 0.5 * (mix_cov + mix_cov.transpose(-1, -2))
         p_mean, p_cov = _predict(mix_mean, mix_cov, A_, b_, Q_)
         new_mean, new_cov, e = kalman_update(p_mean, p_cov, y[:, t + 1].unsqueeze(-2), Cx, dx, Rx)
         step = (log_pred + e).logsumexp(-1)
