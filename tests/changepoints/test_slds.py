@@ -296,3 +296,42 @@ def test_nuts_runs_on_a_small_problem():
     post = nuts.posterior(space, n_draws=4, seed=0)
     assert post.n_draws == 4
     assert "obs_noise_sd" in nuts.global_draws(3)
+
+
+def test_filters_with_a_learned_emission_against_brute_force():
+    """y = C s + d + v with 3 observed and 2 latent dimensions: the filters against the exact sum over paths."""
+    for seed in range(3):
+        pi0, P, A, b, Q, R_lat = _problem(2, 0.3, seed)
+        g = torch.Generator().manual_seed(seed)
+        C, d = torch.randn(3, 2, generator=g, dtype=DT), torch.randn(3, generator=g, dtype=DT)
+        R = torch.full((3,), 0.09, dtype=DT)
+        s = _simulate(pi0, P, A, b, Q, torch.zeros(2, dtype=DT), 7, seed)[0]
+        y = (s @ C.T + d + 0.3 * torch.randn(7, 3, generator=g, dtype=DT))[None]
+        paths = torch.tensor(list(itertools.product(range(2), repeat=6)))
+        lf, lP = first_step_logits(pi0, P), P.log()
+        lj = lf[paths[:, 0]] + lP[paths[:, :-1], paths[:, 1:]].sum(-1) + kalman_log_likelihood(y[0], paths, A, b, Q, R, C, d)
+        exact = float(lj.logsumexp(0))
+        assert float(gpb2_filter(y, None, lf, lP, A, b, Q, R, C, d).log_marginal[0]) == pytest.approx(exact, abs=0.03)
+        assert float(imm_filter(y, None, lf, lP, A, b, Q, R, C, d).log_marginal[0]) == pytest.approx(exact, abs=0.1)
+
+
+def test_a_low_dimensional_latent_state_for_wide_observations():
+    """latent_dim = 2 under 4 recorded columns (the task's x, y and two noisy mixtures of them)."""
+    task = _noisy_task(2, seed=2)
+    rng = np.random.default_rng(0)
+    for demo in task.demos:
+        k = demo.kinematics
+        extra = np.c_[k[:, 0] + k[:, 1], k[:, 0] - 2 * k[:, 1]] + 0.5 * rng.standard_normal((len(k), 2))
+        demo.kinematics = np.c_[k, extra]
+        demo.columns = tuple(demo.columns) + ("u", "v")
+    space = build_states(task.demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SLDS(random_state=0, latent_dim=2, **{**FAST, "n_regimes": 3, "num_steps": 25, "min_steps": 20}).fit(space)
+    assert model.params_["A_loc"].shape == (3, 2, 2) and model.params_["C_loc"].shape == (4, 2)
+    post = model.posterior(space, n_draws=4, seed=0)
+    assert post.n_draws == 4 and all(np.isfinite(p).all() for p in post.p_transition)
+    g = model.global_draws(3)
+    assert g["emission"][0].shape == (3, 4, 2) and g["obs_noise_sd"][0].shape == (3, 4)
+    with pytest.raises(ValueError, match="latent_dim"):
+        SLDS(latent_dim=5, **FAST).fit(space)

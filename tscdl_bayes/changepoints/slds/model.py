@@ -11,6 +11,7 @@ to the recorded states. This model keeps both apart::
     s(0) ~ N(0, s0_scale^2 I)                    states are standardised
     s(t+1) = A_{z_t} s(t) + b_{z_t} + w_t,  w_t ~ N(0, Q_{z_t}),  Q_k = diag(sd_k^2 + floor^2) [+ W_k W_k']
     y(t) = s(t) + v_t,                      v_t ~ N(0, R)        (C = I: the latent and the recorded dimensions agree)
+    y(t) = C s(t) + d + v_t                 with ``latent_dim`` = m < n: C (n x m), d ~ N(0, emission_scale^2)
 
 The regimes and the latent path are summed out by a moment-matching switching Kalman filter
 (:mod:`tscdl_bayes.changepoints.slds.inference`): GPB2 (K^2 Kalman updates per step) or IMM (K per step,
@@ -29,6 +30,7 @@ FFBS the path draws and Viterbi the MAP path: the same :class:`RegimePosterior`,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -65,6 +67,9 @@ class SLDS(ARHMM):
     obs_noise_scale, obs_noise_spread : LogNormal prior of the per-dimension sensor-noise sd r (median, log-sd)
     obs_noise_floor : sd added in quadrature to r
     s0_scale : prior sd of the first latent state (states are standardised)
+    latent_dim : m, the latent dimension; 0 (default) means m = the observed dimension and C = I, d = 0. Otherwise
+        y(t) = C s(t) + d + v with C (n x m) and d learned (prior N(0, emission_scale^2) element-wise, started from
+        PCA of the states), so wide states (K+Z) get a small latent space
     filter : the SVI's marginal likelihood: ``"imm"`` (K Kalman updates per step, on time blocks) or ``"gpb2"``
         (K^2 per step, whole sequences; closer to exact, several times slower); regime posteriors always use GPB2
     svi_block, svi_burn_in : with ``filter="imm"``, the SVI sees every demo as blocks of ``svi_block`` frames, each
@@ -97,6 +102,8 @@ class SLDS(ARHMM):
         obs_noise_spread: float = 1.5,
         obs_noise_floor: float = 1e-3,
         s0_scale: float = 1.0,
+        latent_dim: int = 0,
+        emission_scale: float = 1.0,
         filter: str = "imm",
         svi_block: int = 10,
         svi_burn_in: int = 4,
@@ -129,6 +136,8 @@ class SLDS(ARHMM):
         self.obs_noise_spread = obs_noise_spread
         self.obs_noise_floor = obs_noise_floor
         self.s0_scale = s0_scale
+        self.latent_dim = latent_dim
+        self.emission_scale = emission_scale
         self.filter = filter
         self.svi_block = svi_block
         self.svi_burn_in = svi_burn_in
@@ -140,7 +149,7 @@ class SLDS(ARHMM):
             Q = Q + W @ W.transpose(-1, -2)
         return Q
 
-    def _run_filter(self, which: str, y, frame_mask, pi0, P, A, b, sd, W, r):
+    def _run_filter(self, which: str, y, frame_mask, pi0, P, A, b, sd, W, r, C=None, dvec=None):
         if which not in _FILTERS:
             raise ValueError(f"filter must be one of {_FILTERS}, got {which!r}")
         m = A.shape[-1]
@@ -150,11 +159,20 @@ class SLDS(ARHMM):
             s0_cov=self.s0_scale**2 * torch.eye(m, dtype=A.dtype),
         )
         run = gpb2_filter if which == "gpb2" else imm_filter
-        return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), **kw)
+        return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), C=C, d=dvec,
+                   **kw)
+
+    def _latent(self, n: int) -> int:
+        """m, the latent dimension, for n observed dimensions."""
+        m = int(self.latent_dim or n)
+        if m < 1 or m > n:
+            raise ValueError(f"latent_dim must be 0 (same as the states) or 1..{n}, got {self.latent_dim}")
+        return m
 
     def _model(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
         K, rank = self.n_regimes, self._rank
-        d = x_prev.shape[-1]
+        n = x_prev.shape[-1]
+        d = self._latent(n)  # the latent dimension m
         dt = x_prev.dtype
         with pyro.plate("sticks", K - 1):
             v = pyro.sample("v", dist.Beta(torch.ones((), dtype=dt), torch.tensor(float(self.gamma), dtype=dt)))
@@ -169,17 +187,22 @@ class SLDS(ARHMM):
             W = None
             if rank:
                 W = pyro.sample("W", dist.Normal(torch.zeros(d, rank, dtype=dt), self.factor_scale).to_event(2))
-        r_loc = torch.full((d,), math.log(self.obs_noise_scale), dtype=dt)
+        r_loc = torch.full((n,), math.log(self.obs_noise_scale), dtype=dt)
         r = pyro.sample("r_sd", dist.LogNormal(r_loc, self.obs_noise_spread).to_event(1))
+        C = dvec = None
+        if d < n:
+            C = pyro.sample("C", dist.Normal(torch.zeros(n, d, dtype=dt), self.emission_scale).to_event(2))
+            dvec = pyro.sample("d", dist.Normal(torch.zeros(n, dtype=dt), self.emission_scale).to_event(1))
         if self.filter == "imm" and self.svi_block > 0:
             yb, mb, start, count_from = self._blocks(x_prev, x_next, mask)
             first = first_step_logits(pi0, P)
             log_first = torch.where(start.unsqueeze(-1), first, _safe_log(stick_breaking(v)))
             f = imm_filter(yb, mb, log_first, _safe_log(P), A, b, self._noise_cov(sd, W), r**2 + self.obs_noise_floor**2,
-                           s0_cov=self.s0_scale**2 * torch.eye(d, dtype=dt), first_per_demo=True, count_from=count_from)
+                           C=C, d=dvec, s0_mean=torch.zeros(d, dtype=dt), s0_cov=self.s0_scale**2 * torch.eye(d, dtype=dt),
+                           first_per_demo=True, count_from=count_from)
         else:
             y, frame_mask = frames_of(x_prev, x_next, mask)
-            f = self._run_filter(self.filter, y, frame_mask, pi0, P, A, b, sd, W, r)
+            f = self._run_filter(self.filter, y, frame_mask, pi0, P, A, b, sd, W, r, C, dvec)
         pyro.factor("y", f.log_marginal.sum())
 
     def _blocks(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
@@ -221,9 +244,12 @@ class SLDS(ARHMM):
     def _guide(self, x_prev, x_next, mask):
         super()._guide(x_prev, x_next, mask)
         pyro.sample("r_sd", dist.LogNormal(self._loc("r"), pyro.param("r_scale")).to_event(1))
+        if self._latent(x_prev.shape[-1]) < x_prev.shape[-1]:
+            pyro.sample("C", dist.Normal(self._loc("C"), pyro.param("C_scale")).to_event(2))
+            pyro.sample("d", dist.Normal(self._loc("d"), pyro.param("d_scale")).to_event(1))
 
-    _WHITENED = ARHMM._WHITENED + ("r",)
-    _POSITIVE = ARHMM._POSITIVE + ("r_scale",)
+    _WHITENED = ARHMM._WHITENED + ("r", "C", "d")
+    _POSITIVE = ARHMM._POSITIVE + ("r_scale", "C_scale", "d_scale")
 
     # -- initialisation ---------------------------------------------------------------------------------------------
     def _initial(self, space: StateSpace, seed: int):
@@ -232,23 +258,37 @@ class SLDS(ARHMM):
         For a slowly varying latent path, y(t+1) - 2 y(t) + y(t-1) is dominated by the sensor noise, of variance
         6 r^2; a robust scale (median of squares / 0.455, the median of chi^2_1) keeps turns and jumps out.
         """
-        init = super()._initial(space, seed)
+        n, m = space.dim, self._latent(space.dim)
         sq = [np.diff(x, n=2, axis=0) ** 2 for x in space.states if len(x) >= 3]
         if sq:
             var2 = np.median(np.concatenate(sq), axis=0) / 0.455
             r = np.sqrt(np.maximum(var2 / 6.0, self.obs_noise_floor**2))
         else:
-            r = np.full(space.dim, self.obs_noise_scale)
-        init.r = r
+            r = np.full(n, self.obs_noise_scale)
+        C = offset = None
+        if m < n:  # PCA: s = U'(y - mu), y ~ U s + mu; the dimensions PCA drops are sensor noise to start with
+            allx = np.concatenate(space.states)
+            offset = allx.mean(0)
+            _, _, Vt = np.linalg.svd(allx - offset, full_matrices=False)
+            C = Vt[:m].T
+            proj = [(x - offset) @ C for x in space.states]
+            resid = np.concatenate([x - offset - p @ C.T for x, p in zip(space.states, proj)])
+            r = np.sqrt(np.maximum(r**2, resid.var(0)))
+            space = dataclasses.replace(space, states=proj, n_kin=m, n_vis=0, columns=[f"s{j + 1}" for j in range(m)],
+                                        mean=np.zeros(m), scale=np.ones(m))
+        init = super()._initial(space, seed)
+        init.r, init.C, init.offset = r, C, offset
         # the AR-HMM's residual sd holds the process noise plus about 2 r^2 of sensor noise
-        init.sd = np.sqrt(np.maximum(init.sd**2 - 2.0 * r[None, :] ** 2, (0.25 * init.sd) ** 2))
+        r_lat = r if C is None else np.sqrt((C**2).T @ r**2)  # the sensor noise seen in latent coordinates
+        init.sd = np.sqrt(np.maximum(init.sd**2 - 2.0 * r_lat[None, :] ** 2, (0.25 * init.sd) ** 2))
         return init
 
     def _guide_init(self, init) -> dict[str, np.ndarray]:
         out = super()._guide_init(init)
-        r = getattr(init, "r", None)
-        if r is None:
-            r = np.full(init.A.shape[1], self.obs_noise_scale)
+        r = init.r
+        if getattr(init, "C", None) is not None:
+            out["C_loc"], out["C_scale"] = init.C, np.full(init.C.shape, 0.05)
+            out["d_loc"], out["d_scale"] = init.offset, np.full(init.offset.shape, 0.05)
         n = max(1, sum(len(lab) for lab in init.labels))
         out["r_loc"] = np.log(np.maximum(r, self.obs_noise_floor))
         out["r_scale"] = np.full(r.shape, 1.0 / math.sqrt(2.0 * n + 1.0 / self.obs_noise_spread**2))
@@ -261,14 +301,21 @@ class SLDS(ARHMM):
             S = int(n_draws)
             total = next(iter(self.samples_.values())).shape[0]
             idx = torch.as_tensor(np.sort(rng.choice(total, size=S, replace=S > total)))
-            keys = ("v", "pi0", "P", "A", "b", "sd", "W", "r_sd")
+            keys = ("v", "pi0", "P", "A", "b", "sd", "W", "r_sd", "C", "d")
             out = {k: v[idx] for k, v in self.samples_.items() if k in keys}
-            out.setdefault("W", None)
+            for k in ("W", "C", "d"):
+                out.setdefault(k, None)
             return out
         out = super()._draw_globals(n_draws, rng)
         p = self.params_
         loc, scale = p["r_loc"].numpy(), p["r_scale"].numpy()
         out["r_sd"] = torch.as_tensor(np.exp(loc + scale * rng.standard_normal((int(n_draws),) + loc.shape)))
+        for k in ("C", "d"):
+            if f"{k}_loc" in p:
+                loc, scale = p[f"{k}_loc"].numpy(), p[f"{k}_scale"].numpy()
+                out[k] = torch.as_tensor(loc + scale * rng.standard_normal((int(n_draws),) + loc.shape))
+            else:
+                out[k] = None
         return out
 
     def _mean_globals(self):
@@ -277,20 +324,27 @@ class SLDS(ARHMM):
             return out
         p = self.params_
         out["r_sd"] = (p["r_loc"] + 0.5 * p["r_scale"] ** 2).exp().unsqueeze(0)
+        for k in ("C", "d"):
+            out[k] = p[f"{k}_loc"].unsqueeze(0) if f"{k}_loc" in p else None
         return out
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """The AR-HMM's globals (``noise_sd`` is the process noise of the latent state) plus ``obs_noise_sd``
-        (state,), the sensor-noise sd r, from the same draws."""
+        (observed,), the sensor-noise sd r, and with ``latent_dim`` the emission C (observed, state) and offset d,
+        from the same draws; ``state`` is then the latent dimension."""
         out = super().global_draws(n_draws, seed)
         g = self._draw_globals(n_draws, np.random.default_rng(seed))
-        out["obs_noise_sd"] = (g["r_sd"].numpy(), ("state",))
+        out["obs_noise_sd"] = (g["r_sd"].numpy(), ("observed",))
+        if g.get("C") is not None:
+            out["emission"] = (g["C"].numpy(), ("observed", "state"))
+            out["emission_offset"] = (g["d"].numpy(), ("observed",))
         return out
 
     # -- the posterior over regime paths ----------------------------------------------------------------------------
     def _chain(self, g: dict, y, frame_mask):
         """The GPB2 regime chain of every draw in ``g`` as hmm.py inputs, and the filter's log marginals."""
-        f = self._run_filter("gpb2", y, frame_mask, g["pi0"], g["P"], g["A"], g["b"], g["sd"], g.get("W"), g["r_sd"])
+        f = self._run_filter("gpb2", y, frame_mask, g["pi0"], g["P"], g["A"], g["b"], g["sd"], g.get("W"), g["r_sd"],
+                             g.get("C"), g.get("d"))
         init, trans, ll = pairwise_chain(first_step_logits(g["pi0"], g["P"]), _safe_log(g["P"]), f.first, f.pairwise)
         if trans.shape[-3] == 0:  # one step per demo: no transition to carry
             trans = _safe_log(g["P"]).unsqueeze(-3).unsqueeze(-4)
