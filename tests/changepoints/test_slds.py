@@ -251,7 +251,7 @@ def test_posterior_keeps_the_contract_and_finds_the_switch(fitted):
         assert min(near) >= 0.6, (truth, near)
         assert 3.0 <= post.p_transition[i].sum() <= 6.0
     g = model.global_draws(5, seed=0)
-    assert g["obs_noise_sd"][0].shape == (5, 2) and g["obs_noise_sd"][1] == ("state",)
+    assert g["obs_noise_sd"][0].shape == (5, 2) and g["obs_noise_sd"][1] == ("observed",)
     assert np.all(g["obs_noise_sd"][0] > 0)
     assert model.diagnostics_["inference"] == "svi" and np.isfinite(model.diagnostics_["final_elbo"][0])
 
