@@ -219,10 +219,11 @@ def test_tscdl_class_defaults_match_the_preset():
 
 
 def test_bayesian_classes_take_their_presets_defaults():
-    """BayesianTSC() / SLDSTSC() and --model bayes-dpgmm / slds are the same model, every component keyword included."""
-    from tscdl_bayes.segmenter import SLDSTSC, BayesianTSC
+    """BayesianTSC() / ARHMMTSC() / SLDSTSC() and --model bayes-dpgmm / arhmm / slds are the same model, every
+    component keyword included."""
+    from tscdl_bayes.segmenter import ARHMMTSC, SLDSTSC, BayesianTSC
 
-    for cls, name in ((BayesianTSC, "bayes-dpgmm"), (SLDSTSC, "slds")):
+    for cls, name in ((BayesianTSC, "bayes-dpgmm"), (ARHMMTSC, "arhmm"), (SLDSTSC, "slds")):
         assert cls().get_params(deep=True) == load_model(name).build().get_params(deep=True), name
         seg = cls(rho=0.7)
         assert seg.get_params()["rho"] == 0.7 and seg.clone().get_params(deep=True) == seg.get_params(deep=True)

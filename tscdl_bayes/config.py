@@ -9,7 +9,7 @@ is one error line naming the file, the key, the bad value and what is allowed, n
     name = "tscdl-point"            # shown in reports
     description = "..."
     [states]       modality, standardize
-    [changepoints] model = "point" | "dpgmm" | "slds", then any keyword of that model's class
+    [changepoints] model = "point" | "dpgmm" | "arhmm" | "slds", then any keyword of that model's class
     [transitions]  clusterer = "point" | "bayes", then any keyword of that clusterer's class
     [pruning]      rho, level, weights
     [posterior]    n_draws, interval, min_p, event_method, min_gap, interval_pad, fit_draws
@@ -39,7 +39,8 @@ __all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "spec_
 CHANGEPOINT_MODELS = {
     "point": "tscdl_bayes.changepoints.point:PointDPGMM",
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
-    "slds": "tscdl_bayes.changepoints.slds:SLDS",
+    "arhmm": "tscdl_bayes.changepoints.arhmm:ARHMM",
+    "slds": "tscdl_bayes.changepoints.slds.model:SLDS",
     "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
     "activity-hsmm": "tscdl_bayes.changepoints.activity:ActivityHSMM",
 }

@@ -6,8 +6,8 @@ keeps the scikit-learn / ruptures estimator contract: explicit keyword parameter
 :class:`tscdl_bayes.params.Parameterised`), ``fit(demos)`` returns ``self`` with the :class:`SegmentationResult` on
 ``result_``, ``fit_predict(demos)`` returns the result, and ``predict(new_demos)`` segments demonstrations the fit
 has not seen, without refitting (``tscdl segment``). ``TSCDL`` is the paper's point estimate with flat parameters;
-``BayesianTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot, with the defaults of the
-``bayes-dpgmm`` and ``slds`` presets. Presets build segmenters; segmenters never read presets.
+``BayesianTSC``, ``ARHMMTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot, with the defaults of
+the ``bayes-dpgmm``, ``arhmm`` and ``slds`` presets. Presets build segmenters; segmenters never read presets.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionC
 from tscdl_bayes.transitions.jackknife import attach_windows, data_key, jackknife_windows, run_jackknife
 from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_stage
 
-__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "SLDSTSC", "load_fitted", "posterior_draws"]
+__all__ = ["Segmenter", "TSCDL", "BayesianTSC", "ARHMMTSC", "SLDSTSC", "load_fitted", "posterior_draws"]
 
 FIT_FILE = "fit.pkl"
 
@@ -97,7 +97,7 @@ class Segmenter(Parameterised):
     Parameters
     ----------
     changepoints : ChangepointModel
-        The change-point stage (``PointDPGMM``, ``BayesDPGMM``, ``SLDS``).
+        The change-point stage (``PointDPGMM``, ``BayesDPGMM``, ``ARHMM``, ``SLDS``).
     clusterer : TransitionClusterer
         The nested transition-state clustering (``PointNestedClusterer`` or ``BayesNestedClusterer``).
     modality : "K", "Z" or "K+Z"
@@ -338,15 +338,50 @@ def load_fitted(path: str | Path) -> Segmenter:
         raise InputError(path, "no saved fit here", "pass the --out folder of a finished 'tscdl run'")
     try:
         with open(path, "rb") as fh:
-            saved = pickle.load(fh)
+            saved = _FitUnpickler(fh).load()
+    except _StaleFit as exc:
+        raise InputError(path, f"was saved by an older tscdl-bayes ({exc})", "refit it with 'tscdl run'") from None
     except Exception as exc:  # corrupt or foreign file
         raise InputError(path, f"cannot read the saved fit ({type(exc).__name__})", "rerun 'tscdl run'") from None
     if not isinstance(saved, dict) or saved.get("format") != 1:
         raise InputError(path, "is not a tscdl fit file", "pass the --out folder of a finished 'tscdl run'")
-    cls = {c.__name__: c for c in (Segmenter, TSCDL, BayesianTSC, SLDSTSC)}.get(saved["class"], Segmenter)
+    state = saved["state"]
+    name = saved["class"]
+    if type(state.get("changepoints_")).__name__ == "ARHMM":  # an AR-HMM fit saved when it was called "slds"
+        name = "ARHMMTSC" if name == "SLDSTSC" else name
+        if state.get("name") == "slds":
+            state["name"] = "arhmm"
+    cls = {c.__name__: c for c in (Segmenter, TSCDL, BayesianTSC, ARHMMTSC, SLDSTSC)}.get(name, Segmenter)
     obj = cls.__new__(cls)
-    obj.__dict__.update(saved["state"])
+    obj.__dict__.update(state)
     return obj
+
+
+class _StaleFit(Exception):
+    """A saved fit refers to a class this version no longer has."""
+
+
+class _FitUnpickler(pickle.Unpickler):
+    """Reads fit.pkl files of this and earlier versions.
+
+    Before the latent-state SLDS existed, the autoregressive HMM was shipped as ``slds``: its fits refer to
+    ``tscdl_bayes.changepoints.slds.SLDS`` (and ``slds_init``). Those names now load as the AR-HMM they are; the
+    new SLDS lives in ``tscdl_bayes.changepoints.slds.model``, so the old module path is unambiguous.
+    """
+
+    _MOVED = {"tscdl_bayes.changepoints.slds": "tscdl_bayes.changepoints.arhmm",
+              "tscdl_bayes.changepoints.slds_init": "tscdl_bayes.changepoints.arhmm_init"}
+    _RENAMED = {("tscdl_bayes.changepoints.arhmm", "SLDS"): "ARHMM"}
+
+    def find_class(self, module: str, name: str):
+        module = self._MOVED.get(module, module)
+        name = self._RENAMED.get((module, name), name)
+        try:
+            return super().find_class(module, name)
+        except (ImportError, AttributeError) as exc:
+            if module.startswith("tscdl_bayes"):
+                raise _StaleFit(f"no {module}.{name}") from None
+            raise exc
 
 
 class TSCDL(Segmenter):
@@ -460,9 +495,10 @@ class BayesianTSC(Segmenter):
         )
 
 
-class SLDSTSC(Segmenter):
-    """TSC with the explicit switching linear dynamical system as its change-point model: the ``slds`` preset
-    (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the preset's ``SLDS`` /
+class ARHMMTSC(Segmenter):
+    """TSC with the autoregressive HMM (a switching VAR(1) on the recorded states) as its change-point model: the
+    ``arhmm`` preset (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the
+    preset's ``ARHMM`` /
     ``PointNestedClusterer``; every other keyword is a Segmenter's."""
 
     def __init__(
@@ -486,15 +522,58 @@ class SLDSTSC(Segmenter):
         jackknife_method: str = "dpgmm",
         alpha4: float = 1.0,
         random_state: int | None = 0,
+        name: str | None = "arhmm",
+        progress: bool | None = None,
+    ):
+        from tscdl_bayes.changepoints.arhmm import ARHMM
+
+        super().__init__(
+            changepoints=changepoints if changepoints is not None else ARHMM(
+                n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
+                restarts=3),
+            clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
+            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
+            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
+            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
+        )
+
+
+class SLDSTSC(Segmenter):
+    """TSC with the latent-state switching linear dynamical system as its change-point model: the ``slds`` preset
+    (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the preset's ``SLDS`` /
+    ``PointNestedClusterer``; every other keyword is a Segmenter's."""
+
+    def __init__(
+        self,
+        *,
+        changepoints: ChangepointModel | None = None,
+        clusterer: TransitionClusterer | None = None,
+        modality: str = "K",
+        standardize: bool = True,
+        rho: float = 0.5,
+        pruning_level: str = "inner",
+        weights: str = "auto",
+        n_draws: int = 200,
+        interval: float = 0.9,
+        min_p: float = 0.05,
+        event_method: str = "kmeans",
+        min_gap: int = 3,
+        interval_pad: int = 1,
+        fit_draws: int = 25,
+        jackknife: bool = False,
+        jackknife_method: str = "dpgmm",
+        alpha4: float = 1.0,
+        random_state: int | None = 0,
         name: str | None = "slds",
         progress: bool | None = None,
     ):
-        from tscdl_bayes.changepoints.slds import SLDS
+        from tscdl_bayes.changepoints.slds.model import SLDS
 
         super().__init__(
             changepoints=changepoints if changepoints is not None else SLDS(
-                n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
-                restarts=3),
+                n_regimes=10, noise="diag", obs_noise_scale=0.1, filter="imm", gamma=2.0, alpha=5.0, kappa=50.0,
+                a_scale=0.01, num_steps=1000, restarts=3),
             clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
             n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,

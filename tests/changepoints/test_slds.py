@@ -1,4 +1,5 @@
-"""The sticky HDP-HMM SLDS: recovery on known switched systems, exactness on a tiny case, the contract's plumbing."""
+"""The latent-state SLDS: its switching Kalman filters against brute force over every regime path, funsor and the
+AR-HMM limit; the model's plumbing (posterior contract, pickling, determinism, a small recovery)."""
 
 from __future__ import annotations
 
@@ -8,334 +9,329 @@ import pickle
 import warnings
 
 import numpy as np
-import pyro
 import pytest
 import torch
-from scipy.stats import multivariate_normal
-from sklearn.metrics import adjusted_rand_score
 
-from tscdl_bayes.changepoints.base import RegimePosterior
-from tscdl_bayes.changepoints.slds import SLDS, Steps, first_step_logits
-from tscdl_bayes.data.synthetic_slds import FLICKER_NOISE, make_slds
-from tscdl_bayes.inference.svi import ConvergenceWarning
+from tscdl_bayes.changepoints.arhmm import ARHMM, Steps, first_step_logits, slds_emission
+from tscdl_bayes.changepoints.slds import SLDS
+from tscdl_bayes.changepoints.slds.inference import (
+    gpb2_filter,
+    imm_filter,
+    kalman_log_likelihood,
+    kalman_update,
+    pairwise_chain,
+)
+from tscdl_bayes.data.synthetic_slds import make_slds
+from tscdl_bayes.inference.hmm import hmm_smoother
 from tscdl_bayes.states import build_states
 
-FAST = dict(restarts=2, min_steps=100, progress=False)
+DT = torch.float64
 
 
-def _boundary_f1(found: dict, truth: dict, tol: int = 2) -> float:
-    tp = fp = fn = 0
-    for key, true in truth.items():
-        left = list(true)
-        for c in found[key]:
-            near = [t for t in left if abs(int(t) - int(c)) <= tol]
-            if near:
-                left.remove(near[0])
-                tp += 1
-            else:
-                fp += 1
-        fn += len(left)
-    return 2 * tp / max(2 * tp + fp + fn, 1)
+def _problem(K: int, r: float, seed: int, m: int = 2):
+    """Rotational regimes (|eig| = 0.95) with offsets, sticky chain, sensor noise sd r."""
+    g = torch.Generator().manual_seed(seed)
+    angles = torch.rand(K, generator=g, dtype=DT)
+    A = torch.stack([0.95 * torch.tensor([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]], dtype=DT)
+                     for a in angles])
+    b = 0.5 * torch.randn(K, m, generator=g, dtype=DT)
+    Q = torch.diag_embed(0.1 * torch.rand(K, m, generator=g, dtype=DT) + 0.02)
+    R = torch.full((m,), r**2, dtype=DT)
+    P = torch.full((K, K), 0.2 / (K - 1), dtype=DT)
+    P.fill_diagonal_(0.8)
+    pi0 = torch.full((K,), 1.0 / K, dtype=DT)
+    return pi0, P, A, b, Q, R
 
 
-def _map_change_points(post: RegimePosterior, ids) -> dict:
-    out = {}
-    for i, key in enumerate(ids):
-        p = post.map_path[i]
-        out[key] = post.frames[i][np.flatnonzero(p[:-1] != p[1:])]
-    return out
+def _simulate(pi0, P, A, b, Q, R, T: int, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    first = first_step_logits(pi0, P).exp()
+    z = int(torch.multinomial(first, 1, generator=g))
+    s = torch.randn(A.shape[-1], generator=g, dtype=DT)
+    ys = [s + R.sqrt() * torch.randn(len(R), generator=g, dtype=DT)]
+    for t in range(T - 1):
+        if t > 0:
+            z = int(torch.multinomial(P[z], 1, generator=g))
+        s = A[z] @ s + b[z] + torch.linalg.cholesky(Q[z]) @ torch.randn(len(s), generator=g, dtype=DT)
+        ys.append(s + R.sqrt() * torch.randn(len(R), generator=g, dtype=DT))
+    return torch.stack(ys)[None]  # (1, T, m)
 
 
-@pytest.fixture(scope="module")
-def rotational():
-    """3 rotational regimes in 4-d, 8 demos: the first 6 fit the model, the last 2 are new demos."""
-    task = make_slds(8, n_regimes=3, dim=4, n_switches=3, noise=0.1, seed=0)
-    fit_demos = task.demos[:6]
-    space = build_states(fit_demos, "K")
-    model = SLDS(random_state=0, **FAST).fit(space)
-    return task, space, model
+def _brute_force(y, pi0, P, A, b, Q, R):
+    """Exact log p(y) and p(z_t = k | y) by a Kalman filter on each of the K^(T-1) regime paths."""
+    K, T = A.shape[0], y.shape[1]
+    paths = torch.tensor(list(itertools.product(range(K), repeat=T - 1)))
+    lf, lP = first_step_logits(pi0, P), P.log()
+    log_prior = lf[paths[:, 0]] + lP[paths[:, :-1], paths[:, 1:]].sum(-1)
+    log_joint = log_prior + kalman_log_likelihood(y[0], paths, A, b, Q, R)
+    log_marginal = log_joint.logsumexp(0)
+    w = (log_joint - log_marginal).exp()
+    marginals = torch.stack([torch.stack([w[paths[:, t] == k].sum() for k in range(K)]) for t in range(T - 1)])
+    return log_marginal, marginals
 
 
-@pytest.fixture(scope="module")
-def flicker():
-    task = make_slds(6, n_regimes=3, dim=4, n_switches=3, noise=FLICKER_NOISE, seed=1)
-    space = build_states(task.demos, "K")
-    model = SLDS(random_state=0, **FAST).fit(space)
-    return task, space, model
+def _gpb2_posterior(y, pi0, P, A, b, Q, R):
+    f = gpb2_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    init, trans, ll = pairwise_chain(first_step_logits(pi0, P), P.log(), f.first, f.pairwise)
+    return f.log_marginal[0], hmm_smoother(init, trans, ll).smoothed[0]
 
 
-def test_generator_is_seeded_and_labels_match_the_truth():
-    a, b = make_slds(3, seed=4), make_slds(3, seed=4)
-    for da, db in zip(a.demos, b.demos):
-        assert np.array_equal(da.kinematics, db.kinematics)
-    assert not np.array_equal(make_slds(3, seed=5).demos[0].kinematics, a.demos[0].kinematics)
-    for d in a.demos:
-        assert np.array_equal(d.label_boundaries(), a.truth[d.id])  # truth = last frame of the old label
-        steps = a.step_regimes[d.id]
-        assert np.array_equal(a.regimes[d.id][1:], steps)  # frame t >= 1 carries the step (t-1 -> t)
-        x = d.kinematics
-        resid = x[1:] - np.einsum("tij,tj->ti", a.A[steps], x[:-1]) - a.b[steps]
-        assert resid.std() == pytest.approx(a.noise_sd, rel=0.15)
+def _imm_posterior(y, pi0, P, A, b, Q, R):
+    f = imm_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    return f.log_marginal[0], hmm_smoother(first_step_logits(pi0, P), P.log(), f.emissions).smoothed[0]
 
 
-def test_recovers_regimes_and_transition_frames(rotational):
-    task, space, model = rotational
-    post = model.posterior(space, n_draws=20, seed=0)
-    assert isinstance(post, RegimePosterior) and post.n_draws == 20 and post.n_regimes == model.n_regimes
-    truth = {k: task.truth[k] for k in space.ids}
-    # regimes: the Viterbi path against the true regime of every step
-    est = np.concatenate(post.map_path)
-    true = np.concatenate([task.step_regimes[k] for k in space.ids])
-    assert adjusted_rand_score(true, est) >= 0.9
-    # transitions within +-2 frames; with this little noise most land on the exact frame (the convention)
-    found = _map_change_points(post, space.ids)
-    assert _boundary_f1(found, truth, tol=2) >= 0.9
-    assert _boundary_f1(found, truth, tol=0) >= 0.8
-    # P(transition) peaks at the true switch times
-    for i, key in enumerate(space.ids):
-        p = post.frame_p_transition(i, len(space.states[i]))
-        for t in truth[key]:
-            assert np.nanmax(p[max(t - 2, 0) : t + 3]) > 0.5
-        far = np.ones(len(p), dtype=bool)
-        for t in truth[key]:
-            far[max(t - 2, 0) : t + 3] = False
-        assert np.nanmax(p[far]) < 0.5
-    # contract details
-    for i in range(len(space.ids)):
-        T = len(space.states[i])
-        assert np.array_equal(post.frames[i], np.arange(1, T))
-        assert post.marginals[i].shape == (T - 1, model.n_regimes)
-        np.testing.assert_allclose(post.marginals[i].sum(1), 1.0, atol=1e-9)
+CASES = [(K, r, seed) for K, r in ((2, 0.3), (3, 0.3), (2, 1.0), (3, 0.1)) for seed in range(4)]
 
 
-def test_flicker_data_keeps_the_true_number_of_transitions(flicker):
-    task, space, model = flicker
-    post = model.posterior(space, n_draws=10, seed=0)
-    n_true = task.settings["n_switches"]
-    for i in range(len(space.ids)):
-        p = post.map_path[i]
-        assert abs(int((p[:-1] != p[1:]).sum()) - n_true) <= 1
-        assert abs(len(post.change_points(i, 0)) - n_true) <= 2  # a joint draw, too
-    found = _map_change_points(post, space.ids)
-    assert _boundary_f1(found, {k: task.truth[k] for k in space.ids}, tol=2) >= 0.8
+def test_kalman_log_likelihood_is_the_joint_gaussian_density():
+    """The brute-force reference itself: log p(y | z) equals the density of y under its joint Gaussian law."""
+    pi0, P, A, b, Q, R = _problem(2, 0.3, 0)
+    T, m = 5, 2
+    path = torch.tensor([0, 1, 1, 0])
+    y = _simulate(pi0, P, A, b, Q, R, T, 1)[0]
+    # s = (s(0), w_0, ..., w_{T-2}) mapped linearly, plus offsets; y = s + v
+    M = torch.zeros(T * m, T * m, dtype=DT)
+    M[:m, :m] = torch.eye(m, dtype=DT)
+    mu = torch.zeros(T * m, dtype=DT)
+    for t in range(T - 1):
+        k, now, nxt = path[t], slice(t * m, (t + 1) * m), slice((t + 1) * m, (t + 2) * m)
+        M[nxt] = A[k] @ M[now]
+        M[nxt, nxt] += torch.linalg.cholesky(Q[k])
+        mu[nxt] = A[k] @ mu[now] + b[k]
+    cov = M @ M.T + torch.diag(R.repeat(T))
+    exact = torch.distributions.MultivariateNormal(mu, cov).log_prob(y.reshape(-1))
+    assert float(kalman_log_likelihood(y, path, A, b, Q, R)) == pytest.approx(float(exact), abs=1e-9)
 
 
-def test_flicker_condition_makes_a_window_mixture_flicker(flicker):
-    """The data are what they claim to be: the point-estimate DP-GMM over windows finds many spurious changes."""
-    from tscdl_bayes.changepoints.point import PointDPGMM
+def test_sequential_and_joint_kalman_updates_agree():
+    from tscdl_bayes.changepoints.slds.inference import _kalman_update_joint
 
-    task, space, _ = flicker
-    small = space.transform(task.demos[:3])
-    post = PointDPGMM(truncation=10, max_iter=200).fit_posterior(small)
-    counts = [len(post.change_points(i, 0)) for i in range(len(small.ids))]
-    assert np.mean(counts) > 3 * task.settings["n_switches"]
-
-
-# -- exactness on a tiny case ---------------------------------------------------------------------------------------
-def _tiny_model(noise: str) -> SLDS:
-    """An SLDS with hand-set variational parameters (no fit): K = 3 regimes in 2-d."""
-    K, d, r = 3, 2, 1
     g = torch.Generator().manual_seed(0)
-    m = SLDS(n_regimes=K, noise=noise, noise_rank=r)
-    m.dim_ = d
-    params = {
-        "v_c1": torch.rand(K - 1, generator=g) + 0.5,
-        "v_c0": torch.rand(K - 1, generator=g) + 0.5,
-        "pi0_conc": torch.rand(K, generator=g) * 3 + 0.5,
-        "P_conc": torch.rand(K, K, generator=g) * 3 + 0.5 + 4 * torch.eye(K),
-        "A_loc": torch.eye(d) + 0.3 * torch.randn(K, d, d, generator=g),
-        "A_scale": torch.full((K, d, d), 0.05),
-        "b_loc": 0.5 * torch.randn(K, d, generator=g),
-        "b_scale": torch.full((K, d), 0.05),
-        "sd_loc": torch.log(0.3 + 0.3 * torch.rand(K, d, generator=g)),
-        "sd_scale": torch.full((K, d), 0.1),
-    }
-    if noise == "lowrank":
-        params["W_loc"] = 0.3 * torch.randn(K, d, r, generator=g)
-        params["W_scale"] = torch.full((K, d, r), 0.05)
-    m.params_ = {k: v.double() for k, v in params.items()}
-    m.samples_ = None
-    return m
+    m, n = 3, 4
+    L = torch.randn(m, m, generator=g, dtype=DT)
+    mean, cov = torch.randn(m, generator=g, dtype=DT), L @ L.T + 0.1 * torch.eye(m, dtype=DT)
+    C, d = torch.randn(n, m, generator=g, dtype=DT), torch.randn(n, generator=g, dtype=DT)
+    y, R = torch.randn(n, generator=g, dtype=DT), torch.rand(n, generator=g, dtype=DT) + 0.1
+    for a, b in zip(kalman_update(mean, cov, y, C, d, R), _kalman_update_joint(mean, cov, y, C, d, R)):
+        assert torch.allclose(a, b, atol=1e-10)
 
 
-def _brute_force(x: np.ndarray, g: dict, floor: float):
-    """All K^(T-1) regime paths of one demo: log p(x(1:) | x(0)), smoothing marginals, P(change), best path."""
-    K = g["P"].shape[-1]
-    n = len(x) - 1
-    p0 = torch.exp(first_step_logits(g["pi0"][0], g["P"][0])).numpy()
-    P = g["P"][0].numpy()
-    A, b, sd = g["A"][0].numpy(), g["b"][0].numpy(), g["sd"][0].numpy()
-    W = None if g.get("W") is None else g["W"][0].numpy()
-    emit = np.zeros((n, K))
-    for t in range(n):
-        for k in range(K):
-            cov = np.diag(sd[k] ** 2 + floor**2) + (0 if W is None else W[k] @ W[k].T)
-            emit[t, k] = multivariate_normal(A[k] @ x[t] + b[k], cov).logpdf(x[t + 1])
-    logp = {}
-    for path in itertools.product(range(K), repeat=n):
-        lp = math.log(p0[path[0]]) + sum(math.log(P[path[t], path[t + 1]]) for t in range(n - 1))
-        logp[path] = lp + sum(emit[t, path[t]] for t in range(n))
-    logz = np.logaddexp.reduce(list(logp.values()))
-    marg = np.zeros((n, K))
-    change = np.zeros(n - 1)
-    for path, lp in logp.items():
-        w = math.exp(lp - logz)
-        marg[np.arange(n), list(path)] += w
-        change += w * (np.diff(path) != 0)
-    return logz, marg, change, max(logp, key=logp.get)
+def test_gpb2_and_imm_against_brute_force_on_tiny_problems():
+    """K = 2-3, T = 8, data from the model: the moment-matched filters' log p(y) and regime marginals against the
+    exact sums over all K^(T-1) paths. Stated tolerances (measured: GPB2 log p(y) within 0.012 nats, mean max-abs
+    marginal error 0.05; IMM 0.09 nats and 0.09)."""
+    errs = []
+    for K, r, seed in CASES:
+        prob = _problem(K, r, seed)
+        y = _simulate(*prob, T=8, seed=100 + seed)
+        exact_lm, exact_marg = _brute_force(y, *prob)
+        g_lm, g_marg = _gpb2_posterior(y, *prob)
+        i_lm, i_marg = _imm_posterior(y, *prob)
+        errs.append([abs(float(g_lm - exact_lm)), float((g_marg - exact_marg).abs().max()),
+                     abs(float(i_lm - exact_lm)), float((i_marg - exact_marg).abs().max())])
+    errs = np.array(errs)
+    assert errs[:, 0].max() < 0.03, errs[:, 0]
+    assert errs[:, 2].max() < 0.15, errs[:, 2]
+    assert errs[:, 1].mean() < 0.08 and errs[:, 1].max() < 0.35, errs[:, 1]
+    assert errs[:, 3].mean() < 0.15, errs[:, 3]
+    assert errs[:, 0].mean() < errs[:, 2].mean() and errs[:, 1].mean() < errs[:, 3].mean()  # why GPB2 smooths
 
 
-@pytest.mark.parametrize("noise", ["diag", "lowrank"])
-def test_marginals_match_brute_force(noise):
-    from tscdl_bayes.data.demo import Demonstration, DemoSet
+def test_without_sensor_noise_the_slds_is_the_arhmm():
+    """R -> 0: every Gaussian collapses onto y(t), and both filters' evidence tables become the AR-HMM's
+    log N(y(t+1); A_k y(t) + b_k, Q_k), whatever the regime before the step; marginals are then exact."""
+    pi0, P, A, b, Q, _ = _problem(3, 0.0, 2)
+    R = torch.full((2,), 1e-12, dtype=DT)
+    y = _simulate(pi0, P, A, b, Q, R, 7, 5)
+    sd = Q.diagonal(dim1=-2, dim2=-1).sqrt()
+    ar = slds_emission(y[:, :-1], A, b, sd, None, floor=0.0).log_prob(y[:, 1:].unsqueeze(-2))  # (1, T-1, K)
+    f = imm_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    assert torch.allclose(f.emissions, ar, atol=1e-5)
+    g = gpb2_filter(y, None, first_step_logits(pi0, P), P.log(), A, b, Q, R)
+    assert torch.allclose(g.first, ar[:, 0], atol=1e-5)
+    assert torch.allclose(g.pairwise, ar[:, 1:].unsqueeze(-2).expand_as(g.pairwise), atol=1e-5)
+    exact_lm, exact_marg = _brute_force(y, pi0, P, A, b, Q, R)
+    g_lm, g_marg = _gpb2_posterior(y, pi0, P, A, b, Q, R)
+    assert float(g_lm) == pytest.approx(float(exact_lm), abs=1e-5)
+    assert torch.allclose(g_marg, exact_marg, atol=1e-6)
 
-    m = _tiny_model(noise)
-    rng = np.random.default_rng(1)
-    demos = DemoSet([Demonstration(id=f"d{i}", kinematics=rng.normal(size=(T, 2))) for i, T in enumerate([6, 4])])
-    space = build_states(demos, "K", standardize=False)
-    seed = 3
-    post = m.posterior(space, n_draws=1, seed=seed)
-    # the same draw of the globals that posterior() used (its seed stream: one integer, then the draws)
-    rng = np.random.default_rng(seed)
-    rng.integers(2**62)
-    g = m._draw_globals(1, rng)
-    mean = m._mean_globals()
-    steps = Steps.of(space)
-    for i, x in enumerate(space.states):
-        logz, marg, change, _ = _brute_force(x, g, m.noise_floor)
-        np.testing.assert_allclose(post.marginals[i], marg, atol=1e-9)
-        np.testing.assert_allclose(post.p_transition[i], change, atol=1e-9)
-        assert post.diagnostics["log_likelihood"][i] == pytest.approx(logz, abs=1e-8)
-        *_, best = _brute_force(x, mean, m.noise_floor)
-        assert tuple(post.map_path[i]) == best
-    # the Pyro model's likelihood (DiscreteHMM with padding masked) is the same number
-    cond = {k: v[0] for k, v in g.items() if v is not None}
-    trace = pyro.poutine.trace(pyro.poutine.condition(m._model, data=cond)).get_trace(
-        steps.x_prev, steps.x_next, steps.mask
+
+def test_padding_leaves_each_demo_unchanged():
+    prob = _problem(2, 0.3, 1)
+    y_long = _simulate(*prob, T=8, seed=3)
+    y_short = _simulate(*prob, T=5, seed=4)
+    y = torch.cat([y_long, torch.cat([y_short, torch.zeros(1, 3, 2, dtype=DT)], 1)], 0)
+    mask = torch.tensor([[True] * 8, [True] * 5 + [False] * 3])
+    lf, lP = first_step_logits(prob[0], prob[1]), prob[1].log()
+    for fn in (gpb2_filter, imm_filter):
+        both = fn(y, mask, lf, lP, *prob[2:])
+        alone = fn(y_short, None, lf, lP, *prob[2:])
+        assert float(both.log_marginal[1]) == pytest.approx(float(alone.log_marginal[0]), abs=1e-10)
+        assert float(both.log_marginal[0]) == pytest.approx(float(fn(y_long, None, lf, lP, *prob[2:]).log_marginal[0]),
+                                                            abs=1e-10)
+
+
+def _funsor_log_prob(y, pi0, P, A, b, Q, R, exact: bool):
+    """log p(y) by funsor's SwitchingLinearHMM. Its class[0] is the regime before the first step (pi0, as in
+    DiscreteHMM), class[t+1] drives step t, states are row vectors (y @ A'), and the first frame is not observed:
+    it enters as the Kalman posterior of s(0) given y(0), whose evidence is added."""
+    from funsor.pyro.hmm import SwitchingLinearHMM
+    from pyro.distributions import MultivariateNormal as MVN
+
+    K, m = A.shape[0], A.shape[-1]
+    n = y.shape[1] - 1
+    mean, cov, log_y0 = kalman_update(torch.zeros(m, dtype=DT), torch.eye(m, dtype=DT), y[0, 0], None, None, R)
+    hmm = SwitchingLinearHMM(
+        pi0.log(), MVN(mean.expand(K, m), cov.expand(K, m, m)),
+        P.log().expand(n, K, K), A.transpose(-1, -2).expand(n, K, m, m), MVN(b.expand(n, K, m), Q.expand(n, K, m, m)),
+        torch.eye(m, dtype=DT).expand(n, K, m, m), MVN(torch.zeros(n, K, m, dtype=DT), torch.diag_embed(R.expand(n, K, m))),
+        exact=exact,
     )
-    site = trace.nodes["x"]
-    per_demo = site["fn"].log_prob(site["value"])
-    for i, x in enumerate(space.states):
-        assert per_demo[i].item() == pytest.approx(_brute_force(x, g, m.noise_floor)[0], abs=1e-8)
+    return hmm.log_prob(y[0, 1:]) + log_y0
 
 
-# -- reproducibility, pickling, new demos ---------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def tiny_space():
-    task = make_slds(3, n_regimes=2, dim=2, n_switches=1, segment_steps=(12, 16), noise=0.3, seed=0)
-    return task, build_states(task.demos, "K")
+def test_funsor_exact_is_the_brute_force_and_its_moment_matching_is_no_closer_than_gpb2():
+    funsor = pytest.importorskip("funsor")
+    funsor.set_backend("torch")
+    mm_errs, g_errs = [], []
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(DT)  # funsor builds some identity matrices in the default dtype
+    try:
+        _compare_with_funsor(mm_errs, g_errs)
+    finally:
+        torch.set_default_dtype(default)
+    assert max(g_errs) < 0.03 and np.mean(g_errs) <= np.mean(mm_errs) + 1e-3, (g_errs, mm_errs)
 
 
-@pytest.mark.parametrize("noise", ["diag", "lowrank"])
-def test_same_seed_same_output(tiny_space, noise):
-    _, space = tiny_space
-    kw = dict(n_regimes=4, noise=noise, restarts=1, num_steps=120, min_steps=100, progress=False, random_state=7)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)  # a short run; only reproducibility is tested here
-        a = SLDS(**kw).fit(space)
-        b = SLDS(**kw).fit(space)
-    for k in a.params_:
-        assert torch.equal(a.params_[k], b.params_[k]), k
-    pa, pb = a.posterior(space, n_draws=5, seed=1), b.posterior(space, n_draws=5, seed=1)
-    for i in range(len(space.ids)):
-        assert np.array_equal(pa.paths[i], pb.paths[i])
-        assert np.array_equal(pa.p_transition[i], pb.p_transition[i])
-    pc = a.posterior(space, n_draws=5, seed=2)
-    assert any(not np.array_equal(pa.marginals[i], pc.marginals[i]) for i in range(len(space.ids)))
+def _compare_with_funsor(mm_errs, g_errs):
+    for K, r, seed in CASES[:6]:
+        prob = _problem(K, r, seed)
+        y = _simulate(*prob, T=6, seed=100 + seed)
+        exact_lm, _ = _brute_force(y, *prob)
+        assert float(_funsor_log_prob(y, *prob, exact=True)) == pytest.approx(float(exact_lm), abs=1e-6)
+        mm_errs.append(abs(float(_funsor_log_prob(y, *prob, exact=False) - exact_lm)))
+        g_errs.append(abs(float(_gpb2_posterior(y, *prob)[0] - exact_lm)))
 
 
-def test_pickle_round_trip_and_new_demos(rotational):
-    task, space, model = rotational
-    blob = pickle.dumps(model)
-    pyro.clear_param_store()
-    again = pickle.loads(blob)
-    assert len(pyro.get_param_store().keys()) == 0
-    new_demos = task.demos[6:]
-    new_space = space.transform(new_demos)  # the fitted standardisation, as `tscdl segment` does
-    post = again.posterior(new_space, n_draws=10, seed=0)
-    assert len(pyro.get_param_store().keys()) == 0  # posterior() never touches the param store
-    ref = model.posterior(new_space, n_draws=10, seed=0)
-    for i in range(len(new_space.ids)):
-        assert np.array_equal(post.paths[i], ref.paths[i])
-        np.testing.assert_allclose(post.p_transition[i], ref.p_transition[i])
-    truth = {k: task.truth[k] for k in new_space.ids}
-    assert _boundary_f1(_map_change_points(post, new_space.ids), truth, tol=2) >= 0.9
-    clone = model.clone()
-    assert clone.get_params() == model.get_params() and not hasattr(clone, "params_")
-    with pytest.raises(ValueError, match="4-d"):
-        model.posterior(build_states(make_slds(2, dim=2, seed=0).demos, "K"), n_draws=1)
-
-
-def test_global_draws_and_diagnostics(rotational):
-    _, _, model = rotational
-    g = model.global_draws(n_draws=30, seed=0)
-    K, d = model.n_regimes, 4
-    shapes = {
-        "A": ((30, K, d, d), ("regime", "state", "state_in")),
-        "b": ((30, K, d), ("regime", "state")),
-        "noise_sd": ((30, K, d), ("regime", "state")),
-        "transition": ((30, K, K), ("regime", "regime_to")),
-        "pi0": ((30, K), ("regime",)),
-        "stick_weights": ((30, K), ("regime",)),
-        "spectral_radius": ((30, K), ("regime",)),
-        "dwell_time": ((30, K), ("regime",)),
-    }
-    for name, (shape, dims) in shapes.items():
-        arr, got_dims = g[name]
-        assert arr.shape == shape and got_dims == dims, name
-        assert np.isfinite(arr).all(), name
-    np.testing.assert_allclose(g["transition"][0].sum(-1), 1.0)
-    np.testing.assert_allclose(g["stick_weights"][0].sum(-1), 1.0)
-    # the three used regimes: slowly contracting rotations (true spectral radius 0.99), long dwell times
-    used = np.flatnonzero(model.init_.used)
-    assert len(used) == 3
-    rho = g["spectral_radius"][0][:, used].mean(0)
-    assert np.all(np.abs(rho - 0.99) < 0.02)
-    assert np.all(g["dwell_time"][0][:, used].mean(0) > 10)
-    diag = model.diagnostics_
-    assert len(diag["elbo"]) == 2 and all(len(e) > 0 for e in diag["elbo"])
-    assert diag["converged"] and diag["steps"] <= model.num_steps and diag["ms_per_step"] > 0
-    assert diag["final_elbo"][diag["best_restart"]] == max(diag["final_elbo"])
-
-
-def test_nuts_smoke_agrees_with_svi(tiny_space):
-    task, space = tiny_space
-    small = space.transform(task.demos[:2])
-    nuts = SLDS(n_regimes=2, inference="nuts", nuts_samples=25, nuts_warmup=25, nuts_max_tree_depth=4, random_state=0)
-    nuts.fit(small)
-    assert nuts.params_ is None and nuts.samples_["A"].shape == (25, 2, 2, 2)
-    post = nuts.posterior(small, n_draws=8, seed=0)
-    assert post.n_draws == 8
-    found = _map_change_points(post, small.ids)
-    assert _boundary_f1(found, {k: task.truth[k] for k in small.ids}, tol=2) == 1.0
-    g = nuts.global_draws(n_draws=20, seed=0)
-    assert g["A"][0].shape == (20, 2, 2, 2)
-    svi = SLDS(n_regimes=2, restarts=1, progress=False, random_state=0).fit(small)
-    gs = svi.global_draws(200, seed=0)
-    # the two posteriors agree within their spread (regimes carry the same labels: both start from one init)
-    for name in ("A", "b", "noise_sd"):
-        a, b = g[name][0], gs[name][0]
-        z = np.abs(a.mean(0) - b.mean(0)) / np.sqrt(a.var(0) + b.var(0) + 1e-12)
-        assert z.max() < 4.0, name
-    assert nuts.diagnostics_["inference"] == "nuts" and nuts.diagnostics_["nuts_seconds"] > 0
-
-
-@pytest.mark.slow
-def test_paper_synthetic_task_control_noise():
-    """The paper's point robot with control noise (Fig. 4): a change point near each of the 4 true transitions."""
+# -- the model ------------------------------------------------------------------------------------------------------
+def _noisy_task(n_demos=3, seed=0):
+    """The paper's synthetic task under its sensor-noise condition (variance 0.25 on every recorded coordinate)."""
     from tscdl_bayes.data.synthetic import synthesize
 
-    task = synthesize(5, control_noise=0.25, seed=1)
+    return synthesize(n_demos, seed=seed, sensor_noise=0.25)
+
+
+FAST = dict(n_regimes=6, a_scale=0.01, filter="imm", restarts=1, num_steps=150, min_steps=60, progress=False)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    task = _noisy_task()
     space = build_states(task.demos, "K")
-    model = SLDS(random_state=1, progress=False).fit(space)
-    post = model.posterior(space, n_draws=20, seed=0)
-    found = _map_change_points(post, space.ids)
-    hits = total = far = n_found = 0
-    for key in space.ids:
-        true, cps = task.truth[key], found[key]
-        hits += sum(bool(np.any(np.abs(cps - t) <= 2)) for t in true)
-        total += len(true)
-        far += sum(not np.any(np.abs(true - c) <= 2) for c in cps)
-        n_found += len(cps)
-    assert hits / total >= 0.9
-    assert far / max(n_found, 1) <= 0.2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SLDS(random_state=0, **FAST).fit(space)
+    return task, space, model
+
+
+def test_posterior_keeps_the_contract_and_finds_the_switch(fitted):
+    task, space, model = fitted
+    post = model.posterior(space, n_draws=8, seed=0)
+    assert post.n_draws == 8 and post.n_regimes == FAST["n_regimes"]
+    for i, x in enumerate(space.states):
+        n = len(x) - 1
+        assert list(post.frames[i]) == list(range(1, n + 1))
+        assert post.paths[i].shape == (8, n) and post.marginals[i].shape == (n, FAST["n_regimes"])
+        assert np.allclose(post.marginals[i].sum(1), 1.0)
+        assert np.all((post.p_transition[i] >= 0) & (post.p_transition[i] <= 1))
+        # every true transition carries P(transition) mass within +-3 frames; few transitions elsewhere
+        truth = task.truth[task.demos.ids[i]]
+        near = [post.p_transition[i][np.abs(post.frames[i][:-1] - t) <= 3].sum() for t in truth]
+        assert min(near) >= 0.6, (truth, near)
+        assert 3.0 <= post.p_transition[i].sum() <= 6.0
+    g = model.global_draws(5, seed=0)
+    assert g["obs_noise_sd"][0].shape == (5, 2) and g["obs_noise_sd"][1] == ("observed",)
+    assert np.all(g["obs_noise_sd"][0] > 0)
+    assert model.diagnostics_["inference"] == "svi" and np.isfinite(model.diagnostics_["final_elbo"][0])
+
+
+def test_sensor_noise_is_learned_near_its_true_size(fitted):
+    task, space, model = fitted
+    r = np.exp(model.params_["r_loc"].numpy())
+    # the recorded coordinates carry noise of sd 0.5 (variance 0.25), in standardised units 0.5 / sd(coordinate)
+    raw = np.concatenate([d.kinematics for d in task.demos])
+    true = 0.5 / raw.std(0)
+    assert np.all(np.abs(np.log(r / true)) < np.log(1.5)), (r, true)
+
+
+def test_pickles_and_is_deterministic(fitted):
+    _, space, model = fitted
+    clone = pickle.loads(pickle.dumps(model))
+    a = model.posterior(space, n_draws=4, seed=3)
+    b = clone.posterior(space, n_draws=4, seed=3)
+    for pa, pb in zip(a.paths, b.paths):
+        assert np.array_equal(pa, pb)
+    assert type(clone).__module__ == "tscdl_bayes.changepoints.slds.model"
+
+
+def test_new_demos_of_other_width_are_refused(fitted):
+    _, _, model = fitted
+    with pytest.raises(ValueError, match="2-d"):
+        model.posterior(build_states(make_slds(2, dim=3, seed=0).demos, "K"), n_draws=1)
+
+
+def test_bad_filter_name_is_an_error():
+    with pytest.raises(ValueError, match="filter"):
+        SLDS(**{**FAST, "filter": "kalman"}).fit(build_states(_noisy_task(2).demos, "K"))
+
+
+def test_nuts_runs_on_a_small_problem():
+    space = build_states(_noisy_task(1, seed=1).demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        nuts = SLDS(n_regimes=2, inference="nuts", nuts_samples=6, nuts_warmup=6, nuts_max_tree_depth=2,
+                    random_state=0).fit(space)
+    assert nuts.samples_["r_sd"].shape == (6, 2)
+    post = nuts.posterior(space, n_draws=4, seed=0)
+    assert post.n_draws == 4
+    assert "obs_noise_sd" in nuts.global_draws(3)
+
+
+def test_filters_with_a_learned_emission_against_brute_force():
+    """y = C s + d + v with 3 observed and 2 latent dimensions: the filters against the exact sum over paths."""
+    for seed in range(3):
+        pi0, P, A, b, Q, R_lat = _problem(2, 0.3, seed)
+        g = torch.Generator().manual_seed(seed)
+        C, d = torch.randn(3, 2, generator=g, dtype=DT), torch.randn(3, generator=g, dtype=DT)
+        R = torch.full((3,), 0.09, dtype=DT)
+        s = _simulate(pi0, P, A, b, Q, torch.zeros(2, dtype=DT), 7, seed)[0]
+        y = (s @ C.T + d + 0.3 * torch.randn(7, 3, generator=g, dtype=DT))[None]
+        paths = torch.tensor(list(itertools.product(range(2), repeat=6)))
+        lf, lP = first_step_logits(pi0, P), P.log()
+        lj = lf[paths[:, 0]] + lP[paths[:, :-1], paths[:, 1:]].sum(-1) + kalman_log_likelihood(y[0], paths, A, b, Q, R, C, d)
+        exact = float(lj.logsumexp(0))
+        assert float(gpb2_filter(y, None, lf, lP, A, b, Q, R, C, d).log_marginal[0]) == pytest.approx(exact, abs=0.03)
+        assert float(imm_filter(y, None, lf, lP, A, b, Q, R, C, d).log_marginal[0]) == pytest.approx(exact, abs=0.1)
+
+
+def test_a_low_dimensional_latent_state_for_wide_observations():
+    """latent_dim = 2 under 4 recorded columns (the task's x, y and two noisy mixtures of them)."""
+    task = _noisy_task(2, seed=2)
+    rng = np.random.default_rng(0)
+    for demo in task.demos:
+        k = demo.kinematics
+        extra = np.c_[k[:, 0] + k[:, 1], k[:, 0] - 2 * k[:, 1]] + 0.5 * rng.standard_normal((len(k), 2))
+        demo.kinematics = np.c_[k, extra]
+        demo.columns = tuple(demo.columns) + ("u", "v")
+    space = build_states(task.demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SLDS(random_state=0, latent_dim=2, **{**FAST, "n_regimes": 3, "num_steps": 25, "min_steps": 20}).fit(space)
+    assert model.params_["A_loc"].shape == (3, 2, 2) and model.params_["C_loc"].shape == (4, 2)
+    post = model.posterior(space, n_draws=4, seed=0)
+    assert post.n_draws == 4 and all(np.isfinite(p).all() for p in post.p_transition)
+    g = model.global_draws(3)
+    assert g["emission"][0].shape == (3, 4, 2) and g["obs_noise_sd"][0].shape == (3, 4)
+    with pytest.raises(ValueError, match="latent_dim"):
+        SLDS(latent_dim=5, **FAST).fit(space)

@@ -110,7 +110,8 @@ class RegimePosterior:
 
 
 class ChangepointModel(Parameterised):
-    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``slds.py``).
+    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``arhmm.py``, ``slds/``,
+    ``segments.py``, ``activity.py``).
 
     Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in
     scikit-learn, so ``get_params``/``set_params``/``clone`` round-trip) and implement:
@@ -125,7 +126,7 @@ class ChangepointModel(Parameterised):
     ArviZ export, and fill ``diagnostics_`` (ELBO traces per restart, converged flag, steps, seconds).
     """
 
-    #: short name used in reports ("tscdl-point", "bayes-dpgmm", "slds")
+    #: short name used in reports ("tscdl-point", "bayes-dpgmm", "arhmm", "slds")
     name = "base"
 
     def fit(self, space: StateSpace) -> "ChangepointModel":  # pragma: no cover - interface
