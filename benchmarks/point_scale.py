@@ -7,7 +7,12 @@ child's resident high-water mark); the jackknife (N more fits) is run in full wh
 it fits in --jackknife-budget seconds, otherwise the table says how many leave-one-out fits were measured and
 labels the total as projected from their mean.
 
-    python benchmarks/point_scale.py [--sizes 8 16 39] [--frames 1000] [--jackknife-budget 900]
+Warm start (issue 11): the jackknife starts each leave-one-out fit from the full fit's mixture. ``--warm-folds K``
+(default 2) also times K folds both ways in the same child — cold (k-means++ init, as a fresh fit) and warm — and
+prints their ratio (goal: warm <= 0.3x cold). The leave-one-out fits of the jackknife column are warm, as
+``tscdl run --jackknife`` runs them; ``--cold-jackknife`` measures them cold.
+
+    python benchmarks/point_scale.py [--sizes 8 16 39] [--frames 1000] [--jackknife-budget 900] [--warm-folds 2]
 """
 
 from __future__ import annotations
@@ -41,12 +46,36 @@ def fit(n: int, frames: int, modality: str, leave_out: int | None = None):
     return boundary_scores_many([truth[d] for d in demos.ids], [pf[d] for d in demos.ids], tol=3).f1, seconds
 
 
+def folds(n: int, frames: int, modality: str, leave_outs: list[int], warm: bool = True, cold: bool = True):
+    """In the child: fit the full set once (untimed), then time each leave-one-out fit cold and/or warm-started
+    from the full fit, as the jackknife runs it; returns [(cold s, warm s, warm/cold iterations)] per fold."""
+    from threadpoolctl import threadpool_limits
+
+    from tscdl_bayes.segmenter import TSCDL
+
+    _limits = threadpool_limits(1)  # noqa: F841
+    demos, _ = scale_demos(n, frames, seed=n)
+    seg = TSCDL(modality=modality, random_state=0)
+    seg.fit(demos)
+    out = []
+    for i in leave_outs:
+        row = []
+        for use in ((False,) if cold else ()) + ((True,) if warm else ()):
+            start = time.perf_counter()
+            res, fitted = seg._fit_core(demos.without(i), warm=seg.changepoints_ if use else None)
+            row.append((time.perf_counter() - start, fitted["changepoints"].diagnostics_["n_iter"]))
+        out.append(row)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 39])
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--modality", default="K+Z")
     ap.add_argument("--jackknife-budget", type=float, default=900.0, help="seconds per size for leave-one-out fits")
+    ap.add_argument("--warm-folds", type=int, default=2, help="folds timed both cold and warm (0: skip)")
+    ap.add_argument("--cold-jackknife", action="store_true", help="time the jackknife's folds cold (as before)")
     args = ap.parse_args(argv)
     print(f"point-estimate TSC-DL, modality {args.modality}, ~{args.frames} frames/demo, 38-d kinematics + 100-d visual")
     print(f"{'demos':>5} {'frames':>7} {'fit s':>8} {'peak MB':>8} {'F1':>5} {'jackknife s':>14} {'jk peak MB':>10}")
@@ -57,12 +86,23 @@ def main(argv=None) -> int:
         for i in range(n):
             if jk_time > args.jackknife_budget:
                 break
-            (_, s), _, p = measure(fit, n, args.frames, args.modality, i)
+            if args.cold_jackknife:
+                (_, s), _, p = measure(fit, n, args.frames, args.modality, i)
+            else:
+                rows, _, p = measure(folds, n, args.frames, args.modality, [i], warm=True, cold=False)
+                s = rows[0][0][0]
             done, jk_time, jk_peak = done + 1, jk_time + s, max(jk_peak, p)
         total = seconds + jk_time
         jk = f"{total:.1f}" if done == n else f"~{seconds + jk_time / done * n:.0f} (proj., {done}/{n})"
         print(f"{n:>5} {n * args.frames:>7} {seconds:>8.1f} {peak:>8.0f} {f1:>5.2f} {jk:>14} {jk_peak:>10.0f}",
               flush=True)
+        if args.warm_folds > 0:
+            rows, _, _ = measure(folds, n, args.frames, args.modality, list(range(min(args.warm_folds, n))))
+            cold = sum(r[0][0] for r in rows)
+            warm = sum(r[1][0] for r in rows)
+            iters = ", ".join(f"{r[0][1]}->{r[1][1]}" for r in rows)
+            print(f"      warm-started folds: {warm / len(rows):.1f} s vs cold {cold / len(rows):.1f} s per fold, "
+                  f"ratio {warm / cold:.2f} (EM iterations cold->warm: {iters})", flush=True)
     return 0
 
 

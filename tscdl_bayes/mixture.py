@@ -14,6 +14,7 @@ components are not pruned and a smooth trajectory is cut into many tiny pieces. 
 
 from __future__ import annotations
 
+import copy
 import warnings
 from dataclasses import dataclass
 
@@ -46,7 +47,8 @@ class DPGMMSettings:
 
 
 def fit_dpgmm(
-    X: np.ndarray, settings: DPGMMSettings, random_state: int | None = 0, reference_var: np.ndarray | None = None
+    X: np.ndarray, settings: DPGMMSettings, random_state: int | None = 0, reference_var: np.ndarray | None = None,
+    init: BayesianGaussianMixture | None = None,
 ) -> tuple[np.ndarray, BayesianGaussianMixture, bool]:
     """Fit a DP-GMM to the rows of ``X``; return (hard labels, fitted mixture, converged).
 
@@ -56,6 +58,10 @@ def fit_dpgmm(
 
     The truncation is capped at the number of rows; with one row, or rows that are all identical, every row is
     one cluster (a mixture cannot be fitted and there is nothing to split).
+
+    ``init``: a mixture fitted to similar data (the full fit, for a jackknife fold) whose variational parameters
+    start the iterations instead of k-means++ and ``n_init`` restarts (scikit-learn's ``warm_start``); ignored when
+    its truncation or covariance type differs from this fit's.
     """
     X = np.asarray(X, dtype=float)
     n, d = X.shape
@@ -92,6 +98,12 @@ def fit_dpgmm(
         init_params=settings.init_params,
         random_state=random_state,
     )
+    if init is not None and init.n_components == k and init.covariance_type == covariance_type \
+            and init.means_.shape[1] == d:
+        for attr in ("weight_concentration_", "mean_precision_", "means_", "degrees_of_freedom_", "covariances_",
+                     "precisions_cholesky_", "converged_", "lower_bound_"):
+            setattr(gm, attr, copy.deepcopy(getattr(init, attr)))
+        gm.warm_start = True
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SkConvergenceWarning)
         labels = gm.fit_predict(X)

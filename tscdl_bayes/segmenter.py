@@ -174,12 +174,14 @@ class Segmenter:
                              "use e.g. 25")
 
     # -- fitting ------------------------------------------------------------------------------------------------------
-    def _fit_core(self, demos: DemoSet) -> tuple[SegmentationResult, dict[str, Any]]:
+    def _fit_core(self, demos: DemoSet, warm: ChangepointModel | None = None) -> tuple[SegmentationResult, dict[str, Any]]:
         t0 = time.perf_counter()
         space = build_states(demos, self.modality, standardize=self.standardize)
         weights = demos.weights(self.weights)
         t1 = time.perf_counter()
         cp = _with_seed(self.changepoints, self.random_state, self.progress)
+        if warm is not None and hasattr(cp, "warm_start_from"):  # a jackknife fold starts from the full fit
+            cp.warm_start_from(warm)
         cp.fit(space)
         posterior = cp.posterior(space, n_draws=int(self.n_draws), seed=self.random_state)
         t2 = time.perf_counter()
@@ -232,7 +234,8 @@ class Segmenter:
             t = time.perf_counter()
             # progress bars change nothing that a leave-one-out run computes, so they are not part of the key
             key = data_key(demos, {k: v for k, v in self.settings().items() if k != "progress"})
-            runs = run_jackknife(demos, lambda ds: self._fit_core(ds)[0], checkpoint_dir=checkpoint_dir, key=key,
+            full = self.changepoints_
+            runs = run_jackknife(demos, lambda ds: self._fit_core(ds, warm=full)[0], checkpoint_dir=checkpoint_dir, key=key,
                                  progress=self.progress)
             windows = jackknife_windows(demos, runs, method=self.jackknife_method, alpha4=self.alpha4,
                                         seed=self.random_state or 0)

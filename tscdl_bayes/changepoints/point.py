@@ -35,6 +35,8 @@ class PointDPGMM(ChangepointModel):
     reg_covar : variance added to every component's diagonal (in standardised units); it must stay below the
         squared step-to-step change that separates regimes, or the dynamics become invisible
     max_iter, n_init : variational EM iterations and restarts
+    warm_start : a jackknife fold starts from the full fit's mixture (``warm_start_from``) instead of k-means++:
+        the leave-one-out data differ from the full data by one demo, so the EM needs far fewer iterations
     random_state : seed
     """
 
@@ -55,6 +57,7 @@ class PointDPGMM(ChangepointModel):
         reg_covar: float = 1e-4,
         max_iter: int = 500,
         n_init: int = 1,
+        warm_start: bool = True,
         random_state: int | None = 0,
     ):
         self.window = window
@@ -69,7 +72,9 @@ class PointDPGMM(ChangepointModel):
         self.reg_covar = reg_covar
         self.max_iter = max_iter
         self.n_init = n_init
+        self.warm_start = warm_start
         self.random_state = random_state
+        self._warm = None
 
     def _settings(self) -> DPGMMSettings:
         return DPGMMSettings(
@@ -84,12 +89,20 @@ class PointDPGMM(ChangepointModel):
             n_init=self.n_init,
         )
 
+    def warm_start_from(self, fitted: "PointDPGMM") -> "PointDPGMM":
+        """Start the next ``fit`` from ``fitted``'s mixture (a jackknife fold from the full fit), when
+        ``warm_start`` is on; the fold still standardises and fits its own data."""
+        if self.warm_start and getattr(fitted, "mixture_", None) is not None:
+            self._warm = fitted.mixture_
+        return self
+
     def fit(self, space: StateSpace) -> "PointDPGMM":
         start = time.perf_counter()
         win = stack_windows(space, self.window, self.window_mode)
         X = window_basis(win, self.basis)
         self.scaler_ = ColumnScaler.fit(X)
-        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state)
+        warm, self._warm = self._warm, None
+        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state, init=warm)
         self.mixture_ = gm
         self.labels_ = labels
         self.n_used_ = int(len(np.unique(labels)))
@@ -100,6 +113,7 @@ class PointDPGMM(ChangepointModel):
             "truncation": min(self.truncation, len(win.X)),
             "n_iter": None if gm is None else int(gm.n_iter_),
             "lower_bound": None if gm is None else float(gm.lower_bound_),
+            "warm_started": warm is not None,
             "seconds": time.perf_counter() - start,
         }
         self._fit_windows = win

@@ -24,7 +24,14 @@ from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.fileio import atomic_path
 from tscdl_bayes.result import SegmentationResult
 
-__all__ = ["build_inference_data", "write_posterior"]
+__all__ = [
+    "build_inference_data", "write_posterior", "load_posterior", "regime_draws", "sampler_summary", "plot_trace_png",
+    "plot_forest_png",
+]
+
+#: per-regime summaries a change-point model's ``global_draws`` may export (SLDS / AR-HMM), and regime weights
+REGIME_VARIABLES = ("spectral_radius", "dwell_time")
+WEIGHT_VARIABLES = ("stick_weights", "weights")
 
 
 def _elbo_traces(diag: dict) -> np.ndarray | None:
@@ -127,3 +134,107 @@ def write_posterior(segmenter, result: SegmentationResult, demos: DemoSet | None
     with atomic_path(path) as tmp:
         idata.to_netcdf(str(tmp), engine="h5netcdf")
     return Path(path)
+
+
+# -- reading posterior.nc back (report/inspect.py) --------------------------------------------------------------------
+def load_posterior(path: str | Path):
+    """``OUT/posterior.nc`` as an InferenceData (None when the file is absent or unreadable)."""
+    import arviz as az
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        try:
+            return az.from_netcdf(str(path), engine="h5netcdf")
+        except Exception:  # noqa: BLE001 - a foreign or truncated file: the report says it is unreadable
+            return None
+
+
+def _interval(values: np.ndarray, mass: float = 0.9) -> dict[str, float]:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {"mean": float("nan"), "lo": float("nan"), "hi": float("nan")}
+    q = (1 - mass) / 2
+    return {"mean": float(v.mean()), "lo": float(np.quantile(v, q)), "hi": float(np.quantile(v, 1 - q))}
+
+
+def regime_draws(idata, mass: float = 0.9) -> dict[str, list[dict[str, float]]]:
+    """Per-regime posterior mean and central interval of every per-regime variable the fit exported:
+    ``spectral_radius`` (max |eig A_k|) and ``dwell_time`` (1 / (1 - P_kk)) for the dynamics models, and the
+    regime ``weight`` (stick weights or mixture weights). name -> one dict (mean, lo, hi) per regime index."""
+    out: dict[str, list[dict[str, float]]] = {}
+    if idata is None or "posterior" not in idata.groups():
+        return out
+    post = idata.posterior
+    for name in REGIME_VARIABLES + WEIGHT_VARIABLES:
+        if name not in post.data_vars or post[name].ndim != 3:  # (chain, draw, regime)
+            continue
+        arr = post[name].values.reshape(-1, post[name].shape[-1])
+        key = "weight" if name in WEIGHT_VARIABLES else name
+        if key in out:
+            continue
+        out[key] = [_interval(arr[:, k], mass) for k in range(arr.shape[1])]
+    return out
+
+
+def sampler_summary(idata, var_names: list[str] | None = None):
+    """``az.summary`` (mean, sd, HDI, R-hat, bulk/tail ESS) of the scalar-per-regime globals: the NUTS
+    diagnostics. A pandas DataFrame, or None when there is nothing to summarise."""
+    import arviz as az
+
+    if idata is None or "posterior" not in idata.groups():
+        return None
+    names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
+    if not names:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return az.summary(idata, var_names=names, hdi_prob=0.9)
+
+
+def _plot_png(draw, path: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        axes = draw()
+    fig = np.ravel(axes)[0].figure
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=80, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def _plot_vars(idata, var_names):
+    names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
+    if not names:
+        names = [v for v in ("transition_time",) if v in idata.posterior.data_vars]
+    return names
+
+
+def plot_trace_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
+    """``az.plot_trace`` of the per-regime globals (or the transition times) saved as a PNG."""
+    import arviz as az
+
+    names = _plot_vars(idata, var_names) if idata is not None else []
+    if not names:
+        return None
+    return _plot_png(lambda: az.plot_trace(idata, var_names=names, compact=True, figsize=(9, 2.2 * len(names))), path)
+
+
+def plot_forest_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
+    """``az.plot_forest`` (90% HDI) of the same variables saved as a PNG."""
+    import arviz as az
+
+    names = _plot_vars(idata, var_names) if idata is not None else []
+    if not names:
+        return None
+    return _plot_png(lambda: az.plot_forest(idata, var_names=names, hdi_prob=0.9, combined=True,
+                                            figsize=(7, 1.2 + 0.9 * len(names) * 3)), path)

@@ -11,6 +11,7 @@
 - ``result.json``      the whole result (``SegmentationResult.load``)
 - ``fit.pkl``          the fitted model, for ``tscdl segment`` (run only)
 - ``posterior.nc``     ArviZ InferenceData of a Bayesian fit (run only)
+- ``report.html``      the page to open: everything above in one self-contained file (``report.json``: its numbers)
 
 Each file is written atomically (temporary name, then rename).
 """
@@ -139,8 +140,12 @@ def write_outputs(
         "files": files,
         "frames": "1-based in every file; a transition at frame f is the last frame before the regime changes",
     }
+    files += ["report.html", "report.json"]
     with atomic_file(out / "summary.json") as fh:
         json.dump(_clean(summary), fh, indent=1)
+    from tscdl_bayes.report.html import write_report  # the one page to open (report/html.py)
+
+    write_report(out, result, demos, summary)
     return summary
 
 

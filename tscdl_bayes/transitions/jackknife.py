@@ -7,7 +7,11 @@ each with a mean, a standard deviation and the fraction of runs that hit it. The
 code's [max(min, mu - sd), min(max, mu + sd)].
 
 Finished leave-one-out runs are saved as they complete (``checkpoint_dir``), so an interrupted jackknife resumes
-where it stopped; a checkpoint is reused only when its key (the settings and the data) matches.
+where it stopped; a checkpoint is reused only when its key (the settings and the data) matches. The folds are
+independent jobs: they run through :func:`tscdl_bayes.parallel.map_ordered`, serially by default, on local
+processes under ``--jobs N`` or on a Dask cluster under ``--dask`` (same results, in the same order). The segmenter
+passes a ``fit_one`` that warm-starts each fold from the full fit where its change-point model can
+(``PointDPGMM.warm_start``).
 """
 
 from __future__ import annotations
@@ -51,23 +55,33 @@ def run_jackknife(
 ) -> list[dict[str, list[int]]]:
     """Fit ``fit_one`` on each leave-one-out set; return, per run, demo id -> predicted 0-based frames."""
     ckpt = None if checkpoint_dir is None else Path(checkpoint_dir)
-    runs: list[dict[str, list[int]]] = []
-    bar = tqdm(range(len(demos)), desc="jackknife", leave=False, disable=(None if progress is None else not progress))
-    for i in bar:
-        left_out = demos[i].id
+    from tscdl_bayes.parallel import map_ordered
+
+    runs: list[dict[str, list[int]] | None] = [None] * len(demos)
+    todo = []
+    for i in range(len(demos)):
         path = None if ckpt is None else ckpt / f"loo-{i:03d}.json"
         if path is not None and path.exists():
             saved = json.loads(path.read_text())
-            if saved.get("key") == key and saved.get("left_out") == left_out:
-                runs.append({k: list(v) for k, v in saved["frames"].items()})
+            if saved.get("key") == key and saved.get("left_out") == demos[i].id:
+                runs[i] = {k: list(v) for k, v in saved["frames"].items()}
                 continue
+        todo.append(i)
+
+    def fold(i: int) -> dict[str, list[int]]:
         result = fit_one(demos.without(i))
-        frames = {d: [int(f) for f in v] for d, v in result.predicted_frames(min_p=min_p).items()}
-        runs.append(frames)
-        if path is not None:
-            with atomic_file(path) as fh:
-                json.dump({"key": key, "left_out": left_out, "frames": frames}, fh)
-    return runs
+        return {d: [int(f) for f in v] for d, v in result.predicted_frames(min_p=min_p).items()}
+
+    bar = tqdm(total=len(demos), initial=len(demos) - len(todo), desc="jackknife", leave=False,
+               disable=(None if progress is None else not progress))
+    for i, frames in zip(todo, map_ordered(fold, todo)):
+        runs[i] = frames
+        if ckpt is not None:
+            with atomic_file(ckpt / f"loo-{i:03d}.json") as fh:
+                json.dump({"key": key, "left_out": demos[i].id, "frames": frames}, fh)
+        bar.update(1)
+    bar.close()
+    return runs  # type: ignore[return-value]
 
 
 def jackknife_windows(
