@@ -20,6 +20,8 @@ COMMANDS = {
     "describe": "describe",
     "run": "run",
     "segment": "segment",
+    "report": "report",
+    "compare": "compare",
 }
 
 

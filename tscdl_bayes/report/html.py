@@ -27,7 +27,7 @@ import numpy as np
 
 from tscdl_bayes.result import SegmentationResult, _clean
 
-__all__ = ["write_report", "report_data", "transition_counts", "MAX_TIMELINES"]
+__all__ = ["write_report", "write_multi_report", "report_data", "transition_counts", "MAX_TIMELINES"]
 
 MAX_TIMELINES = 40
 
@@ -264,6 +264,9 @@ def _section_timelines(result: SegmentationResult, demos) -> str:
              "P(exists); orange: P(exists) &le; 0.5), shaded: their credible interval; purple triangles with bars: "
              "the jackknife window mean &plusmn; sd; dashed: manual boundaries. Bottom: P(transition after frame t)."
              "</p>"]
+    if demos is None:
+        parts.append("<p class='warn'>The run's data could not be found, so the kinematic traces and manual "
+                     "boundaries are not shown (tscdl report OUT --data DATA adds them).</p>")
     for i, d in enumerate(result.demo_ids):
         if i >= MAX_TIMELINES:
             parts.append(f"<p class='muted'>First {MAX_TIMELINES} of {len(result.demo_ids)} demos shown; every "
@@ -390,55 +393,94 @@ def _page(title: str, body: list[str], data: dict) -> str:
             + f"<script type='application/json' id='report-data'>{blob}</script></body></html>")
 
 
-def write_report(out: str | Path, result: SegmentationResult | None = None, demos=None, summary: dict | None = None,
-                 comparison: dict | None = None) -> Path:
-    """Write ``OUT/report.html`` and ``OUT/report.json`` (atomically) from the run in ``out``.
-
-    ``result`` / ``summary`` default to ``OUT/result.json`` / ``OUT/summary.json``; ``demos`` (for the traces,
-    manual boundaries and video thumbnails) to the data the run recorded, when it can still be read.
-    ``comparison``: the data of ``tscdl compare`` (report/compare.py), shown first."""
+def _model_body(result: SegmentationResult, summary: dict | None, demos, prefix: str = "") -> tuple[list[str], dict]:
+    """The sections of one model's report (ids prefixed with ``prefix``) and the data they show."""
     import tempfile
 
-    from tscdl_bayes.fileio import atomic_file
     from tscdl_bayes.report.arviz import load_posterior
 
-    out = Path(out)
-    if result is None:
-        result = SegmentationResult.load(out / "result.json")
-    if summary is None and (out / "summary.json").exists():
-        summary = json.loads((out / "summary.json").read_text())
-    if demos is None:
-        demos = _find_demos(out, summary or {})
     idata = load_posterior(result.posterior_path) if result.posterior_path else None
     data = report_data(result, summary, idata)
-    body = [f"<h1>TSC-DL report: {html.escape(result.model)}</h1>",
-            "<nav><a href='#overview'>run</a><a href='#timelines'>timelines</a><a href='#clusters'>clusters</a>"
-            "<a href='#regimes'>regimes</a><a href='#diagnostics'>diagnostics</a><a href='#settings'>settings</a>"
-            + ("<a href='#comparison'>comparison</a>" if comparison else "") + "</nav>"]
+    names = ("overview", "timelines", "clusters", "regimes", "diagnostics", "settings")
+    body = ["<nav>" + "".join(f"<a href='#{prefix}{n}'>{n if n != 'overview' else 'run'}</a>" for n in names)
+            + "</nav>"]
     if data["warnings"]:
         body.append("<div class='warn'><b>Read first</b><ul>" + "".join(
             f"<li>{html.escape(w)}</li>" for w in data["warnings"]) + "</ul></div>")
     else:
         body.append("<div class='ok'>No warnings: the fit converged and nothing below needs a caveat.</div>")
+    sections = [_section_overview(data, result), _section_timelines(result, demos),
+                _section_clusters(data, result, demos), _section_regimes(data)]
+    with tempfile.TemporaryDirectory() as tmp:
+        sections.append(_section_diagnostics(data, idata, Path(tmp)))
+    sections.append(_section_settings(data))
+    body += [sec.replace("<h2 id='", f"<h2 id='{prefix}") for sec in sections]
+    return body, data
+
+
+_FOOT = ("<p class='muted'>Frames are 1-based; a transition at frame f is the last frame before the regime changes. "
+         "Every number on this page is in report.json beside it.</p>")
+
+
+def _write_page(out: Path, title: str, body: list[str], data: dict) -> Path:
+    from tscdl_bayes.fileio import atomic_file
+
+    with atomic_file(out / "report.json") as fh:
+        json.dump(data, fh, indent=1, default=str)
+    with atomic_file(out / "report.html") as fh:
+        fh.write(_page(title, body + [_FOOT], data))
+    return out / "report.html"
+
+
+def write_report(out: str | Path, result: SegmentationResult | None = None, demos=None,
+                 summary: dict | None = None) -> Path:
+    """Write ``OUT/report.html`` and ``OUT/report.json`` (atomically) from the run in ``out``.
+
+    ``result`` / ``summary`` default to ``OUT/result.json`` / ``OUT/summary.json``; ``demos`` (for the traces,
+    manual boundaries and video thumbnails) to the data the run recorded, when it can still be read."""
+    out = Path(out)
+    result, summary, demos = _complete(out, result, summary, demos)
+    body, data = _model_body(result, summary, demos)
+    return _write_page(out, f"TSC-DL report: {result.model}",
+                       [f"<h1>TSC-DL report: {html.escape(result.model)}</h1>"] + body, data)
+
+
+def write_multi_report(out: str | Path, runs: list[tuple], demos=None, comparison: dict | None = None) -> Path:
+    """``tscdl compare``'s page: the comparison first, then each model's report; ``runs`` holds
+    (result, summary, folder) per model."""
+    out = Path(out)
+    names = [r[0].model for r in runs]
+    body = [f"<h1>TSC-DL comparison: {html.escape(', '.join(names))}</h1>",
+            "<nav><a href='#comparison'>comparison</a>"
+            + "".join(f"<a href='#{html.escape(n)}'>{html.escape(n)}</a>" for n in names) + "</nav>"]
+    data: dict[str, Any] = {"models": {}}
     if comparison:
         from tscdl_bayes.report.compare import comparison_html
 
         body.append(comparison_html(comparison))
         data["comparison"] = _clean(comparison)
-    body.append(_section_overview(data, result))
-    body.append(_section_timelines(result, demos))
-    body.append(_section_clusters(data, result, demos))
-    body.append(_section_regimes(data))
-    with tempfile.TemporaryDirectory() as tmp:
-        body.append(_section_diagnostics(data, idata, Path(tmp)))
-    body.append(_section_settings(data))
-    body.append("<p class='muted'>Frames are 1-based; a transition at frame f is the last frame before the regime "
-                "changes. Every number on this page is in report.json beside it.</p>")
-    with atomic_file(out / "report.json") as fh:
-        json.dump(data, fh, indent=1, default=str)
-    with atomic_file(out / "report.html") as fh:
-        fh.write(_page(f"TSC-DL report: {result.model}", body, data))
-    return out / "report.html"
+    for result, summary, folder in runs:
+        result, summary, model_demos = _complete(Path(folder), result, summary, demos)
+        part, part_data = _model_body(result, summary, model_demos, prefix=f"{result.model}-")
+        body.append(f"<h1 id='{html.escape(result.model)}' style='margin-top:40px'>{html.escape(result.model)} "
+                    f"<span class='muted'>({html.escape(Path(folder).name)}/report.html)</span></h1>")
+        body += part
+        data["models"][result.model] = part_data
+    return _write_page(out, "TSC-DL comparison", body, data)
+
+
+def _complete(out: Path, result, summary, demos):
+    if result is None:
+        if not (out / "result.json").exists():
+            from tscdl_bayes.errors import InputError
+
+            raise InputError(out, "has no result.json", "pass the --out folder of a finished 'tscdl run'")
+        result = SegmentationResult.load(out / "result.json")
+    if summary is None and (out / "summary.json").exists():
+        summary = json.loads((out / "summary.json").read_text())
+    if demos is None:
+        demos = _find_demos(out, summary or {})
+    return result, summary, demos
 
 
 def _find_demos(out: Path, summary: dict):

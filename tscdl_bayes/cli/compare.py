@@ -1,0 +1,109 @@
+"""``tscdl compare [DATA] --models A,B,C --out OUT``: each model with the jackknife on the same data and seed."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from tscdl_bayes.cli.common import (
+    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+)
+
+__all__ = ["add_parser", "main"]
+
+DEFAULT_MODELS = "tscdl-point,bayes-dpgmm,slds"
+
+_DESCRIPTION = f"""\
+Run every model in --models (default {DEFAULT_MODELS}) with the leave-one-out jackknife on the same demos and
+seed, and compare them: for each transition matched across models, the point estimate's frame, the jackknife
+window (mean +- sd) and the posterior mean with its credible interval side by side. Without DATA, uses the
+built-in synthetic task (scored against its true transitions).
+
+Writes OUT/<model>/ (everything 'tscdl run' writes, for each model), OUT/models.csv (per model: run time,
+transitions, surviving clusters, metrics when labels exist), OUT/comparison.csv (one row per matched transition;
+1-based frames, values as in each model's transitions.csv) and OUT/report.html (the comparison, a plot of the
+intervals, then each model's report).
+
+--set section.key=value applies to every model whose preset has that key; MODEL:section.key=value to one model
+(e.g. --set bayes-dpgmm:changepoints.num_steps=300). Jackknife folds run on --jobs N local processes or on a
+Dask cluster with --dask ADDRESS (--dask local starts one here); results are the same as serial."""
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("compare", help="compare models (each with the jackknife) on the same data and seed",
+                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
+                   help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
+    p.add_argument("--models", default=DEFAULT_MODELS, metavar="A,B,...",
+                   help=f"comma-separated presets (default {DEFAULT_MODELS}); the first is the reference for matching")
+    p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed for every model (default 0)")
+    p.add_argument("--draws", type=int, default=None, metavar="N", help="posterior draws (Bayesian models)")
+    p.add_argument("--no-jackknife", dest="jackknife", action="store_false",
+                   help="skip the jackknife (faster; no jk_mean / jk_sd columns)")
+    p.add_argument("--tol", type=float, default=5.0, metavar="F",
+                   help="frames within which transitions of two models are the same one (default 5)")
+    p.add_argument("--set", action="append", metavar="[MODEL:]SECTION.KEY=VALUE", dest="overrides",
+                   help="override a preset value (repeatable)")
+    g = p.add_argument_group("built-in synthetic task (when DATA is omitted)")
+    g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
+                   help="the paper's condition to generate (default noise-free)")
+    g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
+    add_data_options(p)
+    add_thread_option(p)
+    add_parallel_options(p)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bars (default: only on a terminal)")
+    return p
+
+
+def add_parallel_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("parallel jackknife folds (same results as serial)")
+    g.add_argument("--jobs", type=int, default=1, metavar="N", help="local worker processes (joblib; default 1)")
+    g.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the folds on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
+
+
+def main(args: argparse.Namespace) -> int:
+    from tscdl_bayes.errors import InputError
+    from tscdl_bayes.parallel import parallel_backend
+    from tscdl_bayes.report.compare import format_comparison, run_models, write_comparison
+
+    _limits = set_threads(args.threads)  # noqa: F841
+    check_out(args.out, data=args.data)
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    if not models:
+        raise InputError("--models", "no model named", f"e.g. --models {DEFAULT_MODELS}")
+    if len(set(models)) != len(models):
+        raise InputError("--models", f"{args.models!r} names a model twice", "name each model once")
+    overrides = parse_overrides(args.overrides)
+    if args.draws is not None:
+        if args.draws < 1:
+            raise InputError("--draws", f"must be at least 1, got {args.draws}")
+        overrides["posterior.n_draws"] = args.draws
+    truth = None
+    if args.data is None:
+        from tscdl_bayes.data.synthetic import synthesize
+
+        if args.synthetic_demos < 3:
+            raise InputError("--synthetic-demos", f"must be at least 3, got {args.synthetic_demos}")
+        task = synthesize(args.synthetic_demos, seed=args.seed, **SYNTHETIC_CONDITIONS[args.synthetic])
+        demos, truth = task.demos, task.truth
+        data_info = {"source": "built-in synthetic task", "condition": args.synthetic, **task.settings}
+    else:
+        demos = load_data(args)
+        data_info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
+                     "standardize_demos": args.standardize_demos}
+    started = time.perf_counter()
+    with parallel_backend(args.jobs, args.dask):
+        runs = run_models(demos, models, args.out, seed=args.seed, overrides=overrides, truth=truth,
+                          data_info=data_info, jackknife=args.jackknife, progress=args.progress)
+    if args.data is None:
+        task.write(args.out / "synthetic", overwrite=True)
+    data = write_comparison(runs, args.out, demos, tol=args.tol)
+    print(format_comparison(data))
+    print(f"compared {len(models)} models in {time.perf_counter() - started:.1f} s; wrote models.csv, comparison.csv "
+          f"and report.html to {args.out}")
+    print(f"open {(args.out / 'report.html').resolve()}")
+    return 0
