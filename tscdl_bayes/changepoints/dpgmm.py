@@ -545,6 +545,12 @@ class BayesDPGMM(ChangepointModel):
             "tempering": tau,
             "subsample_size": sub,
         }
+        if len(fits) > 1:  # agreement between restarts: ARI of their MAP assignments (shown by report/inspect.py)
+            from sklearn.metrics import adjusted_rand_score
+
+            with torch.no_grad():
+                maps = [self._log_resp(Xt, guides[f.seed].median()).argmax(-1).numpy() for f in fits]
+            self.diagnostics_["restart_ari"] = [[float(adjusted_rand_score(a, b)) for b in maps] for a in maps]
         return self
 
     def _sklearn_labels(self, Xs: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ from typing import Any
 from tscdl_bayes.errors import InputError
 
 __all__ = [
-    "add_data_options", "add_thread_option", "set_threads", "load_data", "parse_overrides", "check_out",
+    "add_data_options", "add_thread_option", "add_parallel_options", "set_threads", "load_data", "parse_overrides", "check_out",
     "SYNTHETIC_CONDITIONS",
 ]
 
@@ -37,6 +37,14 @@ def add_thread_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="CPU threads for torch and BLAS (default 1: the models work on many small matrices, where "
                         "more threads cost more than they give; raise it for states of hundreds of dimensions)")
+
+
+def add_parallel_options(p: argparse.ArgumentParser) -> None:
+    """--jobs / --dask: where the jackknife's folds run (tscdl_bayes/parallel.py)."""
+    g = p.add_argument_group("parallel jackknife folds (same results as serial)")
+    g.add_argument("--jobs", type=int, default=1, metavar="N", help="local worker processes (joblib; default 1)")
+    g.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the folds on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
 
 
 def set_threads(n: int):

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+    SYNTHETIC_CONDITIONS, add_data_options, add_parallel_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
 )
 
 __all__ = ["add_parser", "main"]
@@ -56,13 +56,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
     return p
-
-
-def add_parallel_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("parallel jackknife folds (same results as serial)")
-    g.add_argument("--jobs", type=int, default=1, metavar="N", help="local worker processes (joblib; default 1)")
-    g.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="run the folds on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+    SYNTHETIC_CONDITIONS, add_data_options, add_parallel_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
 )
 
 __all__ = ["add_parser", "main"]
@@ -51,6 +51,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
     add_data_options(p)
     add_thread_option(p)
+    add_parallel_options(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
     return p
@@ -90,7 +91,11 @@ def main(args: argparse.Namespace) -> int:
                      "standardize_demos": args.standardize_demos}
     segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
     demos.require(segmenter.modality)
-    result = segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    from tscdl_bayes.parallel import parallel_backend
+
+    with parallel_backend(args.jobs, args.dask):  # the jackknife's folds: serial, --jobs N processes or --dask
+        segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    result = segmenter.result_
     summary = write_outputs(result, demos, args.out, segmenter=segmenter, truth=truth, data_info=data_info,
                             description=preset.description, started=started)
     if args.data is None:

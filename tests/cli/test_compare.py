@@ -1,0 +1,72 @@
+"""`tscdl compare` on the built-in task: every model listed, intervals as in each model's transitions.csv."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from tscdl_bayes.cli import main
+
+MODELS = ["tscdl-point", "bayes-dpgmm", "slds"]
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare") / "out"
+    code = main(["compare", "--models", ",".join(MODELS), "--out", str(out), "--synthetic-demos", "3",
+                 "--draws", "10", "--set", "changepoints.num_steps=25", "--set", "changepoints.restarts=1",
+                 "--set", "bayes-dpgmm:transitions.num_steps=25"])
+    assert code == 0
+    return out
+
+
+@pytest.mark.slow
+def test_compare_lists_every_model_with_its_numbers(compared, capsys):
+    models = pd.read_csv(compared / "models.csv")
+    assert models["model"].tolist() == MODELS
+    for _, m in models.iterrows():
+        summary = json.loads((compared / m["model"] / "summary.json").read_text())
+        assert m["n_surviving_clusters"] == summary["n_surviving_clusters"]
+        assert m["boundary_f1"] == pytest.approx(summary["metrics"]["boundary_f1"], abs=1e-3)
+        assert m["run_time_s"] > 0
+    html = (compared / "report.html").read_text()
+    for name in MODELS:
+        assert f"id='{name}'" in html and f"id='{name}-timelines'" in html
+    assert "id='comparison'" in html
+
+
+@pytest.mark.slow
+def test_compare_intervals_are_the_models_transitions(compared):
+    comp = pd.read_csv(compared / "comparison.csv")
+    assert set(comp["demo"]) == {"demo01", "demo02", "demo03"}
+    checked = 0
+    for name in MODELS:
+        tr = pd.read_csv(compared / name / "transitions.csv")
+        if "p_exists" in tr:
+            tr = tr[tr["p_exists"] > 0.5]
+        # every reported transition of every model is on exactly one row of comparison.csv ...
+        mine = comp[comp[f"{name}.frame"].notna()]
+        assert len(mine) == len(tr)
+        # ... with the same frame, interval and jackknife window as in its transitions.csv
+        merged = mine.merge(tr, left_on=["demo", f"{name}.frame"], right_on=["demo", "frame"])
+        assert len(merged) == len(tr)
+        for col in ("t_lo", "t_hi", "t_mean", "jk_mean", "jk_sd"):
+            if col in tr:
+                a, b = merged[f"{name}.{col}"], merged[col]
+                assert ((a - b).abs() <= 1e-3 * b.abs().clip(lower=1) + 1e-9).where(b.notna(), a.isna()).all()
+                checked += 1
+    assert checked >= 7  # both Bayesian models' intervals and every model's jackknife columns
+    # rows are matched: transitions of different models within the tolerance share a row
+    assert (comp["n_models"] >= 2).mean() > 0.5
+
+
+def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
+    assert main(["compare", "--models", "tscdl-point,nope", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown model 'nope'" in capsys.readouterr().err
+    assert main(["compare", "--models", "tscdl-point", "--out", str(tmp_path / "o"),
+                 "--set", "changepoints.no_such_key=1"]) == 2
+    assert "no model in --models has the key" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
