@@ -237,9 +237,9 @@ def test_jackknife_resumes_from_its_checkpoints(fitted_jackknife, task, monkeypa
     calls = []
     original = TSCDL._fit_core
 
-    def counting(self, demos):
+    def counting(self, demos, **kw):  # kw: the jackknife's warm start
         calls.append(len(demos))
-        return original(self, demos)
+        return original(self, demos, **kw)
 
     monkeypatch.setattr(TSCDL, "_fit_core", counting)
     again = TSCDL(jackknife=True, progress=False).fit(task.demos, checkpoint_dir=ckpt)
