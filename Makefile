@@ -1,6 +1,8 @@
 # Two commands set everything up on a fresh machine:
-#   make demo   create .venv if needed, install, run the main job on the built-in synthetic task
-#   make test   same venv, run the whole test suite
+#   make demo   create .venv if needed, install, compare the three models on the built-in synthetic task and
+#               print where report.html is
+#   make test   same venv, run the whole test suite (notebooks included); installs Debian's chromium for the
+#               browser test where it can (root and apt-get), and goes on without it where it cannot
 # Both are idempotent: the install step reruns only when pyproject.toml changes.
 
 PYTHON ?= python3
@@ -9,7 +11,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo-out
 
-.PHONY: demo test install clean bench
+.PHONY: demo test install clean bench chromium
 
 install: $(STAMP)
 
@@ -24,9 +26,15 @@ $(STAMP): pyproject.toml | $(PY)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/tscdl run --out $(DEMO_OUT)
+	$(VENV)/bin/tscdl compare --out $(DEMO_OUT)
 
-test: $(STAMP)
+# the browser test (tests/report/test_browser.py) skips with its reason when chromium is absent
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1; } || \
+	  echo "chromium not installed (needs root and apt-get): the browser test will be skipped"
+
+test: $(STAMP) chromium
 	$(PY) -m pytest
 
 bench: $(STAMP)
