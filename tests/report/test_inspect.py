@@ -60,3 +60,11 @@ def test_posterior_regime_draws_come_from_posterior_nc(tmp_path):
     r0 = info["regimes"][0]
     assert r0["spectral_radius"]["mean"] == pytest.approx(post["spectral_radius"].values[0, :, 0].mean())
     assert r0["weight"]["lo"] <= r0["weight"]["mean"] <= r0["weight"]["hi"]
+
+
+def test_random_feature_weights_are_a_warning():
+    res = _result(settings={"visual_features": "vgg16 conv5; weights RANDOM weights (weights=none)"})
+    assert any("randomly initialised" in w for w in run_warnings(res))
+    assert any("randomly initialised" in w for w in run_warnings(_result(), summary={
+        "data": {"features": {"random_weights": True}}}))
+    assert not any("randomly" in w for w in run_warnings(_result()))

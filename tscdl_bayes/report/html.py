@@ -143,7 +143,7 @@ def report_data(result: SegmentationResult, summary: dict | None = None, idata=N
     from tscdl_bayes.report.inspect import inspect_result
 
     summary = summary or {}
-    info = inspect_result(result)
+    info = inspect_result(result, summary=summary)
     return _clean({
         "model": result.model,
         "seed": result.seed,

@@ -124,7 +124,8 @@ def fit_diagnostics(result: SegmentationResult, idata=None) -> dict[str, Any]:
     return out
 
 
-def run_warnings(result: SegmentationResult, diag: dict[str, Any] | None = None) -> list[str]:
+def run_warnings(result: SegmentationResult, diag: dict[str, Any] | None = None,
+                 summary: dict[str, Any] | None = None) -> list[str]:
     """What a reader must know before trusting the numbers."""
     diag = diag if diag is not None else fit_diagnostics(result)
     out = []
@@ -152,19 +153,20 @@ def run_warnings(result: SegmentationResult, diag: dict[str, Any] | None = None)
         if r is not None and np.isfinite(r) and r > 1.05:
             out.append(f"NUTS has not mixed: R-hat of {row['variable']} is {r:.2f} (> 1.05).")
             break
-    feats = result.settings.get("features") if isinstance(result.settings, dict) else None
-    text = str(feats) + str(result.diagnostics.get("features", ""))
-    if "random" in text.lower() and ("weight" in text.lower() or "pretrained" in text.lower()):
-        out.append("Visual features were made with a randomly initialised CNN (no pretrained weights): the "
-                   "Z part of the state carries little meaning.")
+    feats = (summary or {}).get("data", {}).get("features") or {}
+    label = str(result.settings.get("visual_features", "")) if isinstance(result.settings, dict) else ""
+    if feats.get("random_weights") or "random" in label.lower():
+        out.append("Visual features were made with a randomly initialised network (weights=none, not ImageNet "
+                   "features): the Z part of the state carries little meaning.")
     if not result.surviving_clusters():
         out.append("No transition-state cluster survived pruning: lower rho or check the data.")
     return out
 
 
-def inspect_result(result: SegmentationResult, posterior: str | Path | None = None, mass: float = 0.9) -> dict[str, Any]:
+def inspect_result(result: SegmentationResult, posterior: str | Path | None = None, mass: float = 0.9,
+                   summary: dict[str, Any] | None = None) -> dict[str, Any]:
     """Regimes, clusters, diagnostics and warnings of one fit (``posterior``: a ``posterior.nc`` path, default
-    the result's ``posterior_path``)."""
+    the result's ``posterior_path``; ``summary``: the run's summary.json, for what the data recorded)."""
     from tscdl_bayes.report.arviz import load_posterior, regime_draws
 
     path = posterior or result.posterior_path
@@ -174,7 +176,7 @@ def inspect_result(result: SegmentationResult, posterior: str | Path | None = No
         "regimes": regime_table(result, regime_draws(idata, mass)),
         "clusters": cluster_table(result),
         "diagnostics": diag,
-        "warnings": run_warnings(result, diag),
+        "warnings": run_warnings(result, diag, summary),
         "posterior": str(path) if idata is not None else None,
     }
 
