@@ -61,9 +61,10 @@ def folds(n: int, frames: int, modality: str, leave_outs: list[int], warm: bool 
     for i in leave_outs:
         row = []
         for use in ((False,) if cold else ()) + ((True,) if warm else ()):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             res, fitted = seg._fit_core(demos.without(i), warm=seg.changepoints_ if use else None)
-            row.append((time.perf_counter() - start, fitted["changepoints"].diagnostics_["n_iter"]))
+            row.append((time.perf_counter() - start, fitted["changepoints"].diagnostics_["n_iter"],
+                        time.process_time() - cpu))
         out.append(row)
     return out
 
@@ -76,10 +77,15 @@ def main(argv=None) -> int:
     ap.add_argument("--jackknife-budget", type=float, default=900.0, help="seconds per size for leave-one-out fits")
     ap.add_argument("--warm-folds", type=int, default=2, help="folds timed both cold and warm (0: skip)")
     ap.add_argument("--cold-jackknife", action="store_true", help="time the jackknife's folds cold (as before)")
+    ap.add_argument("--only-folds", action="store_true", help="skip the fit and jackknife columns: only the "
+                    "warm-vs-cold fold comparison")
     args = ap.parse_args(argv)
     print(f"point-estimate TSC-DL, modality {args.modality}, ~{args.frames} frames/demo, 38-d kinematics + 100-d visual")
     print(f"{'demos':>5} {'frames':>7} {'fit s':>8} {'peak MB':>8} {'F1':>5} {'jackknife s':>14} {'jk peak MB':>10}")
     for n in args.sizes:
+        if args.only_folds:
+            _warm_vs_cold(n, args)
+            continue
         (f1, seconds), _, peak = measure(fit, n, args.frames, args.modality)
         # jackknife: N leave-one-out fits of the same model, within the budget
         done, jk_time, jk_peak = 0, 0.0, 0.0
@@ -97,13 +103,22 @@ def main(argv=None) -> int:
         print(f"{n:>5} {n * args.frames:>7} {seconds:>8.1f} {peak:>8.0f} {f1:>5.2f} {jk:>14} {jk_peak:>10.0f}",
               flush=True)
         if args.warm_folds > 0:
-            rows, _, _ = measure(folds, n, args.frames, args.modality, list(range(min(args.warm_folds, n))))
-            cold = sum(r[0][0] for r in rows)
-            warm = sum(r[1][0] for r in rows)
-            iters = ", ".join(f"{r[0][1]}->{r[1][1]}" for r in rows)
-            print(f"      warm-started folds: {warm / len(rows):.1f} s vs cold {cold / len(rows):.1f} s per fold, "
-                  f"ratio {warm / cold:.2f} (EM iterations cold->warm: {iters})", flush=True)
+            _warm_vs_cold(n, args)
     return 0
+
+
+def _warm_vs_cold(n: int, args) -> None:
+    """Time ``--warm-folds`` leave-one-out fits cold and warm in one child (CPU seconds: one thread, so they are
+    the work done, robust to other load on the machine; wall seconds beside them)."""
+    if args.warm_folds <= 0:
+        return
+    rows, _, _ = measure(folds, n, args.frames, args.modality, list(range(min(args.warm_folds, n))))
+    cold, warm = sum(r[0][2] for r in rows), sum(r[1][2] for r in rows)
+    cold_w, warm_w = sum(r[0][0] for r in rows), sum(r[1][0] for r in rows)
+    iters = ", ".join(f"{r[0][1]}->{r[1][1]}" for r in rows)
+    print(f"{n:>5} demos, warm-started folds: {warm / len(rows):.1f} CPU s vs cold {cold / len(rows):.1f} CPU s per "
+          f"fold, ratio {warm / cold:.2f} (wall {warm_w / len(rows):.1f} vs {cold_w / len(rows):.1f} s; EM "
+          f"iterations cold->warm: {iters})", flush=True)
 
 
 if __name__ == "__main__":

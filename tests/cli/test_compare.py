@@ -63,6 +63,15 @@ def test_compare_intervals_are_the_models_transitions(compared):
     assert (comp["n_models"] >= 2).mean() > 0.5
 
 
+@pytest.mark.slow
+def test_tscdl_report_rebuilds_the_comparison_page(compared):
+    page = compared / "report.html"
+    page.unlink()
+    assert main(["report", str(compared)]) == 0
+    html = page.read_text()
+    assert "id='comparison'" in html and all(f"id='{n}-regimes'" in html for n in MODELS)
+
+
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
     assert main(["compare", "--models", "tscdl-point,nope", "--out", str(tmp_path / "o")]) == 2
     assert "unknown model 'nope'" in capsys.readouterr().err

@@ -19,7 +19,8 @@ per restart, ArviZ trace and forest plots). Traces and thumbnails need the run's
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("report", help="write OUT/report.html from a finished run",
                               description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("out", metavar="OUT", type=Path, help="the --out folder of a finished 'tscdl run'")
+    p.add_argument("out", metavar="OUT", type=Path,
+                   help="the --out folder of a finished 'tscdl run' (or of 'tscdl compare')")
     p.add_argument("--data", type=Path, default=None, metavar="DATA",
                    help="the run's demo folder, if it has moved (for the traces, labels and video thumbnails)")
     return p
@@ -36,6 +37,16 @@ def main(args: argparse.Namespace) -> int:
         from tscdl_bayes.data.load import load_demos
 
         demos = load_demos(args.data)
-    path = write_report(args.out, demos=demos)
+    comparison = args.out / "comparison.json"
+    if comparison.exists() and not (args.out / "result.json").exists():  # the --out folder of 'tscdl compare'
+        import json
+
+        from tscdl_bayes.report.html import write_multi_report
+
+        data = json.loads(comparison.read_text())
+        runs = [(None, None, args.out / m["folder"]) for m in data["models"]]
+        path = write_multi_report(args.out, runs, demos, comparison=data)
+    else:
+        path = write_report(args.out, demos=demos)
     print(f"wrote {path} (open it in a browser) and {path.with_suffix('.json')}")
     return 0

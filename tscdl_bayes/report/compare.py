@@ -115,10 +115,15 @@ def _rows(result: SegmentationResult, min_p: float) -> dict[str, list[dict[str, 
     out: dict[str, list[dict[str, float]]] = {}
     for rec in table.to_dict(orient="records"):
         p = rec.get("p_exists", float("nan"))
-        if p is not None and not (isinstance(p, float) and math.isnan(p)) and p <= min_p:
+        if not _missing(p) and p <= min_p:
             continue
         out.setdefault(str(rec["demo"]), []).append({k: _num(rec.get(k)) for k in FIELDS} | {"cluster": rec["cluster"]})
     return out
+
+
+def _missing(v) -> bool:
+    """NaN in memory, None once read back from comparison.json."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
 
 
 def _num(v) -> float:
@@ -203,16 +208,16 @@ def _interval_figure(data: dict[str, Any], max_rows: int = 40):
         for i, r in enumerate(rows):
             y = i - 0.4 + step * (m + 0.5)
             f = r[f"{name}.frame"]
-            if math.isnan(f):
+            if _missing(f):
                 continue
             lo, hi = r[f"{name}.t_lo"], r[f"{name}.t_hi"]
-            if not math.isnan(lo):  # posterior mean and credible interval: thick bar
+            if not _missing(lo):  # posterior mean and credible interval: thick bar
                 ax.plot([lo, hi], [y, y], color=c, lw=4, alpha=0.45, solid_capstyle="butt")
                 ax.plot([r[f"{name}.t_mean"]], [y], "o", color=c, ms=4)
             else:
                 ax.plot([f], [y], "s", color=c, ms=4)
             jm, js = r[f"{name}.jk_mean"], r[f"{name}.jk_sd"]
-            if not math.isnan(jm):  # jackknife window: thin bar with caps
+            if not _missing(jm):  # jackknife window: thin bar with caps
                 ax.errorbar([jm], [y], xerr=[[js], [js]], fmt="|", color=c, capsize=3, lw=1, ms=8)
         ax.plot([], [], color=c, lw=4, alpha=0.6, label=name)
     ax.set_yticks(range(len(rows)))
@@ -249,12 +254,12 @@ def comparison_html(data: dict[str, Any]) -> str:
 
     def cell(r, n):
         f = r[f"{n}.frame"]
-        if math.isnan(f):
+        if _missing(f):
             return "–"
         out = f"{f:.0f}"
-        if not math.isnan(r[f"{n}.jk_mean"]):
+        if not _missing(r[f"{n}.jk_mean"]):
             out += f"<br>jk {_f(r[f'{n}.jk_mean'], 1)} &plusmn; {_f(r[f'{n}.jk_sd'], 1)}"
-        if not math.isnan(r[f"{n}.t_lo"]):
+        if not _missing(r[f"{n}.t_lo"]):
             out += (f"<br>post. {_f(r[f'{n}.t_mean'], 1)} [{_f(r[f'{n}.t_lo'], 0)}, {_f(r[f'{n}.t_hi'], 0)}]"
                     f" p={_f(r[f'{n}.p_exists'])}")
         return out
@@ -301,13 +306,13 @@ def format_comparison(data: dict[str, Any]) -> str:
         cells = []
         for n in names:
             f = r[f"{n}.frame"]
-            if math.isnan(f):
+            if _missing(f):
                 cells.append(f"{n} -")
                 continue
             c = f"{n} {f:.0f}"
-            if not math.isnan(r[f"{n}.jk_mean"]):
+            if not _missing(r[f"{n}.jk_mean"]):
                 c += f" jk {r[f'{n}.jk_mean']:.1f}+-{r[f'{n}.jk_sd']:.1f}"
-            if not math.isnan(r[f"{n}.t_lo"]):
+            if not _missing(r[f"{n}.t_lo"]):
                 c += f" [{r[f'{n}.t_lo']:.4g}, {r[f'{n}.t_hi']:.4g}]"
             cells.append(c)
         lines.append(f"  {r['demo']} @{r['frame']:.0f}: " + " | ".join(cells))

@@ -449,6 +449,7 @@ def write_multi_report(out: str | Path, runs: list[tuple], demos=None, compariso
     """``tscdl compare``'s page: the comparison first, then each model's report; ``runs`` holds
     (result, summary, folder) per model."""
     out = Path(out)
+    runs = [(*_complete(Path(folder), result, summary, demos), Path(folder)) for result, summary, folder in runs]
     names = [r[0].model for r in runs]
     body = [f"<h1>TSC-DL comparison: {html.escape(', '.join(names))}</h1>",
             "<nav><a href='#comparison'>comparison</a>"
@@ -459,8 +460,7 @@ def write_multi_report(out: str | Path, runs: list[tuple], demos=None, compariso
 
         body.append(comparison_html(comparison))
         data["comparison"] = _clean(comparison)
-    for result, summary, folder in runs:
-        result, summary, model_demos = _complete(Path(folder), result, summary, demos)
+    for result, summary, model_demos, folder in runs:
         part, part_data = _model_body(result, summary, model_demos, prefix=f"{result.model}-")
         body.append(f"<h1 id='{html.escape(result.model)}' style='margin-top:40px'>{html.escape(result.model)} "
                     f"<span class='muted'>({html.escape(Path(folder).name)}/report.html)</span></h1>")
