@@ -230,11 +230,23 @@ def plot_trace_png(idata, path: str | Path, var_names: list[str] | None = None) 
 
 
 def plot_forest_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
-    """``az.plot_forest`` (90% HDI) of the same variables saved as a PNG."""
+    """``az.plot_forest`` (90% HDI) of the same variables, one panel each (their scales differ), as a PNG."""
     import arviz as az
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     names = _plot_vars(idata, var_names) if idata is not None else []
     if not names:
         return None
-    return _plot_png(lambda: az.plot_forest(idata, var_names=names, hdi_prob=0.9, combined=True,
-                                            figsize=(7, 1.2 + 0.9 * len(names) * 3)), path)
+    n_rows = max(int(np.prod(idata.posterior[v].shape[2:])) for v in names)
+
+    def draw():
+        fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 0.9 + 0.28 * min(n_rows, 30)),
+                                 squeeze=False)
+        for ax, name in zip(axes[0], names):
+            az.plot_forest(idata, var_names=[name], hdi_prob=0.9, combined=True, ax=ax, textsize=8)
+        return axes
+
+    return _plot_png(draw, path)

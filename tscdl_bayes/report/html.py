@@ -488,7 +488,7 @@ def _find_demos(out: Path, summary: dict):
     from tscdl_bayes.data.load import load_demos
 
     data = summary.get("data") or {}
-    candidates = [out / "synthetic"]
+    candidates = [out / "synthetic", out.parent / "synthetic"]  # run's copy of the built-in task; compare's
     src = data.get("source")
     if src and src != "built-in synthetic task":
         candidates.append(Path(src))
