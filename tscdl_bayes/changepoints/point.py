@@ -36,7 +36,9 @@ class PointDPGMM(ChangepointModel):
         squared step-to-step change that separates regimes, or the dynamics become invisible
     max_iter, n_init : variational EM iterations and restarts
     warm_start : a jackknife fold starts from the full fit's mixture (``warm_start_from``) instead of k-means++:
-        the leave-one-out data differ from the full data by one demo, so the EM needs far fewer iterations
+        the leave-one-out data differ from the full data by one demo, so the EM needs fewer iterations where a cold
+        fit needs many (benchmarks/point_scale.py). It can only pull a fold towards the full fit, so the jackknife
+        can look more stable than a cold one; ``False`` gives the paper's cold folds
     random_state : seed
     """
 
