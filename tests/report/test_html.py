@@ -85,3 +85,19 @@ def test_warnings_come_first(point_run, tmp_path):
     assert any("did not converge" in w for w in data["warnings"])
     assert any("Restarts disagree" in w and "0.40" in w for w in data["warnings"])
     assert text.index("Read first") < text.index("id='timelines'")
+
+
+def test_clusters_show_a_video_thumbnail_when_video_exists(tmp_path):
+    from tscdl_bayes.data.load import load_demos
+    from tscdl_bayes.data.synthetic import synthesize
+    from tscdl_bayes.report.outputs import write_outputs
+    from tscdl_bayes.segmenter import TSCDL
+
+    synthesize(3, video=True, seed=0).write(tmp_path / "data")
+    demos = load_demos(tmp_path / "data")
+    seg = TSCDL(random_state=0)
+    seg.fit(demos)
+    write_outputs(seg.result_, demos, tmp_path / "out", segmenter=seg)
+    text, data = _embedded(tmp_path / "out" / "report.html")
+    with_members = [c for c in data["clusters"] if c["demos"]]
+    assert with_members and text.count("class='thumb'") == len(with_members)
