@@ -68,3 +68,24 @@ def test_random_feature_weights_are_a_warning():
     assert any("randomly initialised" in w for w in run_warnings(_result(), summary={
         "data": {"features": {"random_weights": True}}}))
     assert not any("randomly" in w for w in run_warnings(_result()))
+
+
+def test_nuts_fits_get_arviz_rhat_and_ess_and_a_warning_when_not_mixed(tmp_path):
+    import arviz as az
+    import xarray as xr
+
+    rng = np.random.default_rng(0)
+    mixed = rng.normal(0.8, 0.01, (1, 200, 2))
+    drifting = mixed + np.linspace(0, 1, 200)[None, :, None]  # a chain still moving: split R-hat >> 1
+    for draws, bad in ((mixed, False), (drifting, True)):
+        path = tmp_path / f"posterior-{bad}.nc"
+        az.InferenceData(posterior=xr.Dataset({"spectral_radius": (("chain", "draw", "regime"), draws)})).to_netcdf(
+            str(path), engine="h5netcdf")
+        res = _result(posterior_path=str(path), diagnostics={"changepoints": {"inference": "nuts", "converged": True}})
+        from tscdl_bayes.report.inspect import inspect_result
+
+        info = inspect_result(res)
+        rows = info["diagnostics"]["nuts"]
+        assert [r["variable"] for r in rows] == ["spectral_radius[0]", "spectral_radius[1]"]
+        assert all(r["ess_bulk"] > 0 for r in rows)
+        assert any("NUTS has not mixed" in w for w in info["warnings"]) is bad

@@ -182,7 +182,8 @@ def regime_draws(idata, mass: float = 0.9) -> dict[str, list[dict[str, float]]]:
 
 def sampler_summary(idata, var_names: list[str] | None = None):
     """``az.summary`` (mean, sd, HDI, R-hat, bulk/tail ESS) of the scalar-per-regime globals: the NUTS
-    diagnostics. A pandas DataFrame, or None when there is nothing to summarise."""
+    diagnostics. ``posterior.nc`` holds one chain, so R-hat is the split R-hat of its two halves (a chain still
+    drifting has halves that disagree). A pandas DataFrame, or None when there is nothing to summarise."""
     import arviz as az
 
     if idata is None or "posterior" not in idata.groups():
@@ -190,9 +191,17 @@ def sampler_summary(idata, var_names: list[str] | None = None):
     names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
     if not names:
         return None
+    import xarray as xr
+
+    post = idata.posterior[names]
+    if post.sizes["chain"] == 1 and post.sizes["draw"] >= 8:  # one chain: R-hat compares its two halves
+        half = post.sizes["draw"] // 2
+        first = post.isel(draw=slice(0, half))
+        second = post.isel(draw=slice(half, 2 * half)).assign_coords(draw=first["draw"].values)
+        post = xr.concat([first, second], dim="chain").assign_coords(chain=[0, 1])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return az.summary(idata, var_names=names, hdi_prob=0.9)
+        return az.summary(post, hdi_prob=0.9)
 
 
 def _plot_png(draw, path: str | Path) -> Path:
