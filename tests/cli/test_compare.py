@@ -79,3 +79,22 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
                  "--set", "changepoints.no_such_key=1"]) == 2
     assert "no model in --models has the key" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_bayesian_models_report_shows_its_results_intervals(compared):
+    from tscdl_bayes.result import SegmentationResult
+
+    folder = compared / "bayes-dpgmm"
+    result = SegmentationResult.load(folder / "result.json")
+    data = json.loads((folder / "report.json").read_text())
+    frame = result.to_frame()
+    for col in ("frame", "p_exists", "t_lo", "t_hi", "jk_mean"):
+        shown = [r[col] for r in data["transitions"]]
+        assert all((a is None and math.isnan(b)) or a == pytest.approx(b) for a, b in zip(shown, frame[col]))
+    # the count per demo comes from the joint draws in posterior.nc and brackets the transitions with p > 0.5
+    for d in result.demo_ids:
+        c = data["counts"][d]
+        assert c["source"] == "draws" and c["lo"] <= c["mean"] <= c["hi"]
+        assert c["mean"] == pytest.approx(sum(t.p_exists for t in result.transitions_for(d)), abs=1e-6)
+    assert data["diagnostics"]["elbo"] and data["regimes"]
