@@ -79,7 +79,7 @@ def test_write_outputs_point_estimate(tmp_path):
     summary = write_outputs(_result(False), _demos(), out, data_info={"source": "test"})
     names = {p.name for p in out.iterdir()}
     assert names == set(summary["files"]) == {"transitions.csv", "clusters.csv", "frames.csv", "segmentation.png",
-                                              "result.json", "summary.json"}
+                                              "result.json", "summary.json", "report.html", "report.json"}
     assert pd.read_csv(out / "transitions.csv")["frame"].tolist() == [4, 8, 4, 9]
     saved = json.loads((out / "summary.json").read_text())
     assert saved["per_demo"]["d2"]["transitions"] == [4, 9] and saved["metrics"]["boundary_f1"] == 1.0

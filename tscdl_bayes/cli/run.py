@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 
 from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_thread_option, load_data, parse_overrides,
-    set_threads,
+    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_parallel_options, add_thread_option, load_data,
+    parse_overrides, set_threads,
 )
 
 __all__ = ["add_parser", "main"]
@@ -56,6 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_force_option(p)
     add_data_options(p)
     add_thread_option(p)
+    add_parallel_options(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
     return p
@@ -96,7 +97,10 @@ def main(args: argparse.Namespace) -> int:
                      "standardize_demos": args.standardize_demos}
     segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
     demos.require(segmenter.modality)
-    segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
+    from tscdl_bayes.parallel import parallel_backend
+
+    with parallel_backend(args.jobs, args.dask):  # the jackknife's folds: serial, --jobs N processes or --dask
+        segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
     result = segmenter.result_
     extra = (lambda folder: task.write(folder / "synthetic")) if args.data is None else None
     summary = write_outputs(result, demos, out, segmenter=segmenter, truth=truth, data_info=data_info,

@@ -11,6 +11,7 @@
 - ``result.json``      the whole result (``SegmentationResult.load``)
 - ``fit.pkl``          the fitted model, for ``tscdl segment`` (run only)
 - ``posterior.nc``     ArviZ InferenceData of a Bayesian fit (run only)
+- ``report.html``      the page to open: everything above in one self-contained file (``report.json``: its numbers)
 
 The folder is written all-or-nothing (:class:`tscdl_bayes.fileio.OutputFolder`): into a temporary folder beside
 OUT, swapped in for OUT when every file is written, so a failure or an interrupt leaves the old OUT as it was.
@@ -157,8 +158,12 @@ def _write_files(result, demos, out: Path, final: Path, *, segmenter, truth, dat
         "files": files,
         "frames": "1-based in every file; a transition at frame f is the last frame before the regime changes",
     }
+    files += ["report.html", "report.json"]
     with atomic_file(out / "summary.json") as fh:
         json.dump(_clean(summary), fh, indent=1)
+    from tscdl_bayes.report.html import write_report  # the one page to open (report/html.py)
+
+    write_report(out, result, demos, summary)
     return summary
 
 
