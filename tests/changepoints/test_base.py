@@ -92,7 +92,7 @@ def test_get_set_params_and_clone_round_trip():
     params = model.get_params()
     assert set(params) == {
         "window", "window_mode", "basis", "truncation", "alpha", "covariance_type", "dof_extra", "cov_prior_scale",
-        "mean_precision_prior", "reg_covar", "max_iter", "n_init", "random_state",
+        "mean_precision_prior", "reg_covar", "max_iter", "n_init", "warm_start", "random_state",
     }
     assert params["window"] == 4 and params["alpha"] == 2.5 and params["random_state"] == 7
     assert PointDPGMM(**params).get_params() == params

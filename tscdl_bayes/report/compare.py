@@ -78,6 +78,7 @@ def run_models(demos: DemoSet, models: list[str], out: Path, *, seed: int = 0, o
     """Fit each model (with the jackknife) on ``demos`` and write its outputs to ``out/<model>``; returns one record
     per model: name, folder, result, summary, run time."""
     from tscdl_bayes.config import load_model
+    from tscdl_bayes.fileio import OutputFolder
     from tscdl_bayes.report.outputs import write_outputs
 
     per = split_overrides(models, overrides or {})
@@ -90,12 +91,13 @@ def run_models(demos: DemoSet, models: list[str], out: Path, *, seed: int = 0, o
     runs = []
     for m, preset in zip(models, presets):
         folder = out / _folder_name(m)
+        target = OutputFolder(folder)  # written all-or-nothing; finished jackknife folds are kept beside it
         seg = preset.build(random_state=seed, jackknife=jackknife, progress=progress)
         demos.require(seg.modality)
         started = time.perf_counter()
-        seg.fit(demos, checkpoint_dir=folder / "checkpoints")
+        seg.fit(demos, checkpoint_dir=target.checkpoints if jackknife else None)
         result = seg.result_
-        summary = write_outputs(result, demos, folder, segmenter=seg, truth=truth, data_info=data_info,
+        summary = write_outputs(result, demos, target, segmenter=seg, truth=truth, data_info=data_info,
                                 description=preset.description, started=started)
         runs.append({"model": result.model, "preset": m, "folder": folder, "result": result, "summary": summary,
                      "seconds": float(summary["run_time_s"])})

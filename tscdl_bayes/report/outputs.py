@@ -163,7 +163,13 @@ def _write_files(result, demos, out: Path, final: Path, *, segmenter, truth, dat
         json.dump(_clean(summary), fh, indent=1)
     from tscdl_bayes.report.html import write_report  # the one page to open (report/html.py)
 
-    write_report(out, result, demos, summary)
+    final_posterior = result.posterior_path  # where posterior.nc will live; it is still in the staging folder
+    if final_posterior is not None:
+        result.posterior_path = str(out / "posterior.nc")
+    try:
+        write_report(out, result, demos, summary)
+    finally:
+        result.posterior_path = final_posterior
     return summary
 
 
