@@ -109,11 +109,12 @@ class ModelPreset:
     clusterer_params: dict[str, Any]
     segmenter_params: dict[str, Any]
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
+    features: Any = None  # FeatureSettings of the [features] section (how z(t) is made from video)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "preset", path: Path | None = None) -> "ModelPreset":
         data = copy.deepcopy(data)
-        known_sections = {"changepoints", "transitions", *SEGMENTER_SECTIONS}
+        known_sections = {"changepoints", "transitions", "features", *SEGMENTER_SECTIONS}
         for key in data:
             if key not in known_sections | TOP_KEYS:
                 raise InputError(where, f"unknown key {key!r}",
@@ -131,6 +132,7 @@ class ModelPreset:
         if clusterer not in CLUSTERERS:
             raise InputError(where, f"key 'transitions.clusterer' is {clusterer!r}", f"use one of {', '.join(CLUSTERERS)}")
         tr_params = cls._validate_params(where, "transitions", tr, _load_class(CLUSTERERS[clusterer]))
+        from tscdl_bayes.features.settings import FeatureSettings
         from tscdl_bayes.segmenter import Segmenter
 
         seg_defaults = _defaults(Segmenter)
@@ -151,6 +153,7 @@ class ModelPreset:
             clusterer_params=tr_params,
             segmenter_params=seg_params,
             raw=data,
+            features=FeatureSettings.from_dict(data.get("features"), where),  # validated in tscdl_bayes.features
         )
 
     @staticmethod

@@ -20,6 +20,8 @@ COMMANDS = {
     "describe": "describe",
     "run": "run",
     "segment": "segment",
+    "features": "features",
+    "table1": "table1",
 }
 
 

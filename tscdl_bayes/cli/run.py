@@ -89,11 +89,26 @@ def main(args: argparse.Namespace) -> int:
         data_info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
                      "standardize_demos": args.standardize_demos}
     segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
+    if "Z" in segmenter.modality and args.data is not None:  # z(t) from the videos, with the preset's [features]
+        from tscdl_bayes.features.pipeline import features_for_run
+
+        forced = any(k.startswith("features.") for k in overrides)
+        demos, data_info["features"] = features_for_run(demos, preset.features, args.data, forced=forced,
+                                                        progress=args.progress)
     demos.require(segmenter.modality)
-    result = segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    result = segmenter.result_
+    feat = data_info.get("features") or {}
+    if feat.get("weights"):
+        result.settings["visual_features"] = f"{feat.get('describe', '')}; weights {feat['weights']}"
     summary = write_outputs(result, demos, args.out, segmenter=segmenter, truth=truth, data_info=data_info,
                             description=preset.description, started=started)
     if args.data is None:
         task.write(args.out / "synthetic", overwrite=True)
     print(describe_run(summary, args.out))
+    if feat:
+        print(f"  visual features: {feat.get('describe') or feat.get('source')}"
+              + (f"; weights {feat['weights']}" if feat.get("weights") else ""))
+    if feat.get("random_weights"):
+        print("  note: the visual features come from a RANDOM network (weights=none), not ImageNet features")
     return 0

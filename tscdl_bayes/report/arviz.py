@@ -124,6 +124,8 @@ def build_inference_data(segmenter, result: SegmentationResult, demos: DemoSet |
 def write_posterior(segmenter, result: SegmentationResult, demos: DemoSet | None, path: str | Path) -> Path:
     """Write ``posterior.nc`` (netCDF4 via h5netcdf) atomically."""
     idata = build_inference_data(segmenter, result, demos, seed=result.seed or 0)
+    if result.settings.get("visual_features"):  # which features (and weights) the states used
+        idata.posterior.attrs["visual_features"] = str(result.settings["visual_features"])
     with atomic_path(path) as tmp:
         idata.to_netcdf(str(tmp), engine="h5netcdf")
     return Path(path)
