@@ -99,7 +99,6 @@ def build_network(arch: str, weights: str, seed: int = 0):
             torch.manual_seed(seed)
             model = ctor(weights=None)
         return model.eval()
-    model = ctor(weights=None)
     if weights == "imagenet":
         state = _imagenet_state_dict(arch)
         where = imagenet_weights_file(arch)
@@ -117,12 +116,16 @@ def build_network(arch: str, weights: str, seed: int = 0):
         if not isinstance(state, dict):
             raise InputError(where, f"holds a {type(state).__name__}, not a state_dict",
                              "save it with torch.save(model.state_dict(), path)")
-    _load_checked(model, state, arch, where)
+    import torch
+
+    with torch.device("meta"):  # check names and shapes before allocating the real network
+        _check_state(ctor(weights=None).state_dict(), state, arch, where)
+    model = ctor(weights=None)
+    model.load_state_dict(state)
     return model.eval()
 
 
-def _load_checked(model, state: dict, arch: str, where) -> None:
-    own = model.state_dict()
+def _check_state(own: dict, state: dict, arch: str, where) -> None:
     missing = [k for k in own if k not in state]
     unexpected = [k for k in state if k not in own]
     wrong = [k for k in own if k in state and tuple(getattr(state[k], "shape", ())) != tuple(own[k].shape)]
@@ -138,13 +141,13 @@ def _load_checked(model, state: dict, arch: str, where) -> None:
             parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
         raise InputError(where, f"does not match torchvision's {arch}: {'; '.join(parts)}",
                          f"give weights saved from torchvision.models.{arch}() (or --weights imagenet / none)")
-    model.load_state_dict(state)
 
 
 class CNNExtractor:
     """Batched feature maps of one layer: ``extractor(batch_uint8) -> (B, C, H, W) float32`` numpy."""
 
-    def __init__(self, settings):
+    def __init__(self, settings, network=None):
+        """``network``: an already built torchvision model of ``settings.extractor`` (else built from weights)."""
         import torch
         from torchvision.models.feature_extraction import create_feature_extractor
 
@@ -154,7 +157,7 @@ class CNNExtractor:
             valid = ", ".join(layer for arch, layer in NODES if arch == settings.extractor)
             raise InputError("--layer", f"unknown layer {settings.layer!r} for {settings.extractor}",
                              f"valid layers: {valid}")
-        net = build_network(settings.extractor, settings.weights, settings.seed)
+        net = network if network is not None else build_network(settings.extractor, settings.weights, settings.seed)
         self.device = torch.device(settings.device)
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise InputError("--device", "cuda was asked for but torch sees no CUDA device", "use --device cpu")

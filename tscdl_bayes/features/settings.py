@@ -30,7 +30,7 @@ ENCODINGS = ("raw", "vlad", "lcd", "bovw")
 REDUCTIONS = ("pca", "grp", "cca", "none")
 NORMALISATIONS = ("imagenet", "frame", "none")
 #: the paper's network input sizes (Caffe: 224 for VGG, 227 for AlexNet; torchvision's AlexNet takes 224 too)
-INPUT_SIZE = {"vgg16": 224, "alexnet": 227, "sift": 224}
+INPUT_SIZE = {"vgg16": 224, "alexnet": 227, "sift": 112}
 #: settings that change how fast, not what: left out of the cache key
 _SPEED_ONLY = {"batch_size", "device", "threads", "keep_raw", "progress"}
 
