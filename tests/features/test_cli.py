@@ -105,3 +105,19 @@ def test_missing_unreadable_and_short_videos_exit_2(video_folder, capsys):
     assert main(["features", str(video_folder), *TINY]) == 2
     assert "has no video" in _error_line(capsys, "features")
     assert _no_cache(video_folder)
+
+
+def test_table1_prints_and_writes_silhouettes(tmp_path, capsys):
+    data = tmp_path / "s"
+    synthesize(4, video=True, image_size=32, control_noise=0.25, target_noise=True, seed=2).write(data)
+    csv_path = tmp_path / "t1.csv"
+    assert main(["table1", str(data), "--rows", "sift", "alexnet-conv3", "--weights", "none", "--input-size", "64",
+                 "--rescale", "none", "--dims", "6", "--seeds", "1", "--out", str(csv_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Table I" in out and "AlexNet conv3" in out and "random network" in out
+    table = pd.read_csv(csv_path)
+    assert list(table["featurisation"]) == ["SIFT", "AlexNet conv3"]
+    values = table[["GRP_mean", "PCA_mean", "CCA_mean"]].to_numpy()
+    assert np.isfinite(values).all() and ((values >= 0) & (values <= 1)).all()
+    assert main(["table1", str(data), "--rows", "resnet", "--out", str(csv_path)]) == 2
+    assert "unknown row 'resnet'" in _error_line(capsys, "table1")
