@@ -118,6 +118,8 @@ def test_table1_prints_and_writes_silhouettes(tmp_path, capsys):
     table = pd.read_csv(csv_path)
     assert list(table["featurisation"]) == ["SIFT", "AlexNet conv3"]
     values = table[["GRP_mean", "PCA_mean", "CCA_mean"]].to_numpy()
-    assert np.isfinite(values).all() and ((values >= 0) & (values <= 1)).all()
+    finite = values[np.isfinite(values)]  # a cell is empty when fewer than 2 transition-state clusters survive
+    assert finite.size >= 3 and ((finite >= 0) & (finite <= 1)).all()
+    assert ((table[["GRP_n", "PCA_n", "CCA_n"]].to_numpy() == 1) == np.isfinite(values)).all()
     assert main(["table1", str(data), "--rows", "resnet", "--out", str(csv_path)]) == 2
     assert "unknown row 'resnet'" in _error_line(capsys, "table1")
