@@ -165,13 +165,17 @@ class CNNExtractor:
         self.memory_format = torch.channels_last if settings.channels_last else torch.contiguous_format
         self.model = self.model.to(memory_format=self.memory_format)
 
-    def __call__(self, batch: np.ndarray) -> np.ndarray:
-        """(B, S, S, 3) uint8 preprocessed frames -> (B, C, H, W) float32 feature maps."""
-        import torch
-
+    def prepare(self, batch: np.ndarray) -> np.ndarray:
+        """(B, S, S, 3) uint8 -> the normalised (B, 3, S, S) float32 network input (run in the decoding thread)."""
         from tscdl_bayes.features.frames import normalise_batch
 
-        x = torch.from_numpy(normalise_batch(batch, self.settings.normalise)).to(self.device)
+        return normalise_batch(batch, self.settings.normalise)
+
+    def __call__(self, batch: np.ndarray) -> np.ndarray:
+        """(B, S, S, 3) uint8 preprocessed frames (or their :meth:`prepare` output) -> (B, C, H, W) float32 maps."""
+        import torch
+
+        x = torch.from_numpy(self.prepare(batch) if batch.dtype == np.uint8 else batch).to(self.device)
         x = x.contiguous(memory_format=self.memory_format)
         with torch.inference_mode():
             if self.settings.bfloat16:

@@ -102,20 +102,21 @@ def normalise_batch(batch: np.ndarray, how: str) -> np.ndarray:
     return np.ascontiguousarray(x.transpose(0, 3, 1, 2))
 
 
-def _read_batches(source: VideoSource, settings, batch_size: int) -> Iterator[np.ndarray]:
+def _read_batches(source: VideoSource, settings, batch_size: int, prepare) -> Iterator[np.ndarray]:
     batch = []
     for frame in read_frames(source.path, source.indices):
         batch.append(preprocess(frame, settings))
         if len(batch) == batch_size:
-            yield np.stack(batch)
+            yield prepare(np.stack(batch)) if prepare else np.stack(batch)
             batch = []
     if batch:
-        yield np.stack(batch)
+        yield prepare(np.stack(batch)) if prepare else np.stack(batch)
 
 
-def frame_batches(source: VideoSource, settings, batch_size: int | None = None) -> Iterator[np.ndarray]:
-    """(B, S, S, 3) uint8 batches of preprocessed frames in row order; the next batch is decoded in a thread."""
-    it = _read_batches(source, settings, batch_size or settings.batch_size)
+def frame_batches(source: VideoSource, settings, batch_size: int | None = None, prepare=None) -> Iterator[np.ndarray]:
+    """(B, S, S, 3) uint8 batches of preprocessed frames in row order (``prepare(batch)`` applied when given, e.g.
+    the network's normalisation); the next batch is decoded and prepared in a thread while this one is used."""
+    it = _read_batches(source, settings, batch_size or settings.batch_size, prepare)
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(next, it, None)
         while True:

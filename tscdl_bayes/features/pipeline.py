@@ -124,7 +124,7 @@ def extract_features(demos, settings: FeatureSettings, cache: str | Path, *, pro
             for s in todo:
                 writer = None
                 try:
-                    for batch in frame_batches(s, settings):
+                    for batch in frame_batches(s, settings, prepare=getattr(extractor, "prepare", None)):
                         maps = np.asarray(extractor(batch))
                         if not np.isfinite(maps).all():
                             raise FloatingPointError(f"{s.path}: the {settings.extractor} maps hold NaN or inf")
