@@ -166,8 +166,6 @@ class FeatureSettings:
         if ex == "sift" and layer in ("keypoints", "count") and enc != "raw":
             raise InputError(_where(where, "encoding"), f"{enc} needs local descriptors; SIFT {layer} is one vector "
                              "per frame", "use --encoding raw, or --layer dense for vlad/bovw")
-        if ex != "sift" and layer == "pool5" and ex == "vgg16" and enc in ("vlad", "lcd", "bovw"):
-            pass  # a pooled map is still a map of local descriptors
         if v["weights"] not in ("imagenet", "none") and ex == "sift":
             raise InputError(_where(where, "weights"), "SIFT has no weights", "leave --weights out for sift")
         if ex == "sift":
