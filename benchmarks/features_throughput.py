@@ -108,18 +108,22 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--stand-in", action=argparse.BooleanOptionalAction, default=True,
                     help="memory part with a stand-in network (default yes; --no-stand-in runs the CNN)")
+    ap.add_argument("--parts", nargs="+", choices=("throughput", "memory"), default=["throughput", "memory"])
     args = ap.parse_args(argv)
     layer = args.layer or {"vgg16": "conv5_3", "alexnet": "pool5"}[args.arch]
     with tempfile.TemporaryDirectory() as tmp:
-        folder = _data(f"{tmp}/data", args.frames, args.size)
         print(f"{args.arch} {layer}, {args.size}px video, batch {args.batch}, {args.threads} thread(s), weights=none")
-        print(f"{'mode':<6} {'frames':>6} {'bare fps':>9} {'pipeline fps':>13} {'ratio':>6} {'peak MB':>8}")
-        for bf16 in (False, True):
+        if "throughput" in args.parts:
+            folder = _data(f"{tmp}/data", args.frames, args.size)
+            print(f"{'mode':<6} {'frames':>6} {'bare fps':>9} {'pipeline fps':>13} {'ratio':>6} {'peak MB':>8}")
+        for bf16 in ((False, True) if "throughput" in args.parts else ()):
             (n, bare_s), _, _ = measure(bare_forward, folder, args.arch, layer, bf16, args.threads, args.batch)
             (n2, pipe_s, dims), _, peak = measure(pipeline, folder, args.arch, layer, bf16, args.threads,
                                                   args.batch, f"{tmp}/cache-{bf16}")
             print(f"{'bf16' if bf16 else 'fp32':<6} {n:>6} {n / bare_s:>9.2f} {n2 / pipe_s:>13.2f} "
                   f"{(n2 / pipe_s) / (n / bare_s):>6.2f} {peak:>8.0f}", flush=True)
+        if "memory" not in args.parts:
+            return 0
         mem_folder = _data(f"{tmp}/mem", args.mem_frames, args.size)
         (n, secs, dims), _, peak = measure(pipeline, mem_folder, args.arch, layer, False, args.threads, args.batch,
                                            f"{tmp}/cache-mem", args.stand_in)

@@ -119,7 +119,7 @@ class Encoder:
     def __call__(self, maps: np.ndarray) -> np.ndarray:
         """(B, ...) maps -> (B, F) encodings (float32 for raw, float64 otherwise)."""
         if self.method == "raw":
-            return maps.reshape(len(maps), -1).astype(np.float32)  # float32: a 100k-d batch is large
+            return maps.reshape(len(maps), -1).astype(np.float32, copy=False)  # a 100k-d batch is large
         desc = local_descriptors(maps).astype(np.float64)
         b, p, d = desc.shape
         desc = self._project(desc.reshape(b * p, d)).reshape(b, p, -1)

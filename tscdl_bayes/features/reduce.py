@@ -21,7 +21,7 @@ from tscdl_bayes.errors import InputError
 
 __all__ = ["Reducer"]
 
-_BUFFER_ROWS = 256
+_BUFFER_ROWS = 128  # rows per IncrementalPCA step: memory ~ (dims + 128) x features
 
 
 class Reducer:
@@ -61,20 +61,30 @@ class Reducer:
             self.grp.fit(np.zeros((1, n_features)))
             return self
         n_comp = min(self.dims, n_features, n_rows)
-        self.pca = IncrementalPCA(n_components=n_comp)
-        buf: list[np.ndarray] = []
-        rows = 0
+        # copy=False: the buffer below is ours, so IncrementalPCA may centre it in place (one 100k-d buffer less)
+        self.pca = IncrementalPCA(n_components=n_comp, copy=False)
+        # one preallocated buffer, filled in place; a step takes >= size rows, and a tail shorter than n_comp (too
+        # short for a call of its own) joins the step before it, hence the extra n_comp - 1 rows of room
+        size = max(n_comp, min(_BUFFER_ROWS, n_rows))
+        buf = np.empty((size + n_comp - 1, n_features), dtype=np.float32)
+        fill = 0
         pending = n_rows
         for x in batches():
-            buf.append(self.scaler.transform(x))
-            rows += len(x)
+            x = self.scaler.transform(x)
             pending -= len(x)
-            # flush at >= max(n_comp, 256) rows, and never leave a tail shorter than n_comp for the last call
-            if rows >= max(n_comp, _BUFFER_ROWS) and (pending == 0 or pending >= n_comp):
-                self.pca.partial_fit(np.concatenate(buf))
-                buf, rows = [], 0
-        if buf:
-            self.pca.partial_fit(np.concatenate(buf))
+            start = 0
+            while start < len(x):
+                take = min(len(buf) - fill, len(x) - start)
+                buf[fill:fill + take] = x[start:start + take]
+                fill += take
+                start += take
+                rest = len(x) - start + pending
+                if fill >= size and (rest == 0 or rest >= n_comp):
+                    self.pca.partial_fit(buf[:fill])
+                    fill = 0
+            del x
+        if fill:  # only reached when n_rows was overestimated
+            self.pca.partial_fit(buf[:fill])
         self.out_dims = n_comp
         if self.method == "cca":
             self._fit_cca(kinematics)
