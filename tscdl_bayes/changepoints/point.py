@@ -14,6 +14,7 @@ import numpy as np
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
 __all__ = ["PointDPGMM"]
@@ -35,10 +36,21 @@ class PointDPGMM(ChangepointModel):
     reg_covar : variance added to every component's diagonal (in standardised units); it must stay below the
         squared step-to-step change that separates regimes, or the dynamics become invisible
     max_iter, n_init : variational EM iterations and restarts
+    warm_start : a jackknife fold starts from the full fit's mixture (``warm_start_from``) instead of k-means++:
+        the leave-one-out data differ from the full data by one demo, so the EM needs fewer iterations where a cold
+        fit needs many (benchmarks/point_scale.py). It can only pull a fold towards the full fit, so the jackknife
+        can look more stable than a cold one; ``False`` gives the paper's cold folds
     random_state : seed
     """
 
     name = "tscdl-point"
+    param_specs = {
+        "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
+        "truncation": Int(lo=1), "alpha": Float(gt=0), "covariance_type": Choice("full", "diag", "tied", "spherical"),
+        "dof_extra": Float(gt=-1), "cov_prior_scale": Float(gt=0), "mean_precision_prior": Float(gt=0),
+        "reg_covar": Float(ge=0), "max_iter": Int(lo=1), "n_init": Int(lo=1), "warm_start": Bool(),
+        "random_state": Optional(Int(lo=0)),
+    }
 
     def __init__(
         self,
@@ -55,6 +67,7 @@ class PointDPGMM(ChangepointModel):
         reg_covar: float = 1e-4,
         max_iter: int = 500,
         n_init: int = 1,
+        warm_start: bool = True,
         random_state: int | None = 0,
     ):
         self.window = window
@@ -69,7 +82,9 @@ class PointDPGMM(ChangepointModel):
         self.reg_covar = reg_covar
         self.max_iter = max_iter
         self.n_init = n_init
+        self.warm_start = warm_start
         self.random_state = random_state
+        self._warm = None
 
     def _settings(self) -> DPGMMSettings:
         return DPGMMSettings(
@@ -84,12 +99,20 @@ class PointDPGMM(ChangepointModel):
             n_init=self.n_init,
         )
 
+    def warm_start_from(self, fitted: "PointDPGMM") -> "PointDPGMM":
+        """Start the next ``fit`` from ``fitted``'s mixture (a jackknife fold from the full fit), when
+        ``warm_start`` is on; the fold still standardises and fits its own data."""
+        if self.warm_start and getattr(fitted, "mixture_", None) is not None:
+            self._warm = fitted.mixture_
+        return self
+
     def fit(self, space: StateSpace) -> "PointDPGMM":
         start = time.perf_counter()
         win = stack_windows(space, self.window, self.window_mode)
         X = window_basis(win, self.basis)
         self.scaler_ = ColumnScaler.fit(X)
-        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state)
+        warm, self._warm = self._warm, None
+        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state, init=warm)
         self.mixture_ = gm
         self.labels_ = labels
         self.n_used_ = int(len(np.unique(labels)))
@@ -100,6 +123,7 @@ class PointDPGMM(ChangepointModel):
             "truncation": min(self.truncation, len(win.X)),
             "n_iter": None if gm is None else int(gm.n_iter_),
             "lower_bound": None if gm is None else float(gm.lower_bound_),
+            "warm_started": warm is not None,
             "seconds": time.perf_counter() - start,
         }
         self._fit_windows = win

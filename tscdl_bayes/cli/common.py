@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import tomllib
-from pathlib import Path
 from typing import Any
 
 from tscdl_bayes.errors import InputError
 
 __all__ = [
-    "add_data_options", "add_thread_option", "set_threads", "load_data", "parse_overrides", "check_out",
+    "add_data_options", "add_thread_option", "add_parallel_options", "set_threads", "load_data", "parse_overrides",
+    "add_force_option",
     "SYNTHETIC_CONDITIONS",
 ]
 
@@ -37,6 +37,14 @@ def add_thread_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="CPU threads for torch and BLAS (default 1: the models work on many small matrices, where "
                         "more threads cost more than they give; raise it for states of hundreds of dimensions)")
+
+
+def add_parallel_options(p: argparse.ArgumentParser) -> None:
+    """--jobs / --dask: where the jackknife's folds run (tscdl_bayes/parallel.py)."""
+    g = p.add_argument_group("parallel jackknife folds (same results as serial)")
+    g.add_argument("--jobs", type=int, default=1, metavar="N", help="local worker processes (joblib; default 1)")
+    g.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the folds on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
 
 
 def set_threads(n: int):
@@ -76,10 +84,6 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def check_out(path: Path, *, data: Path | None = None) -> Path:
-    """OUT must be a folder or not exist, and must not be the data folder itself."""
-    if path.exists() and not path.is_dir():
-        raise InputError(path, "exists and is not a folder", "choose another --out")
-    if data is not None and path.resolve() == Path(data).resolve():
-        raise InputError(path, "is the data folder", "write the outputs somewhere else")
-    return path
+def add_force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="replace OUT when it holds another run (it is replaced whole, at the end, never mixed)")

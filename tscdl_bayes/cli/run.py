@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_thread_option, check_out, load_data, parse_overrides, set_threads,
+    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_parallel_options, add_thread_option, load_data,
+    parse_overrides, set_threads,
 )
 
 __all__ = ["add_parser", "main"]
@@ -20,12 +21,15 @@ condition with --synthetic) and scores the result against the true transitions.
 Models (presets in models/, or a path to your own .toml):
   tscdl-point   the paper's TSC-DL point estimate (scikit-learn DP-GMMs, Algorithm 1)
   bayes-dpgmm   the same mixtures as Pyro models: every transition gets P(exists) and a credible interval
-  slds          an explicit switching linear dynamical system (sticky HDP-HMM prior) as the change-point model
+  arhmm         an autoregressive HMM: switching linear dynamics on the recorded states (sticky HDP-HMM prior)
+  slds          a switching linear dynamical system: a latent state seen through sensor noise (sticky HDP-HMM prior)
 
 Outputs: transitions.csv (one row per transition; 1-based frames, a transition at f is the last frame before the
 regime changes), clusters.csv, frames.csv, summary.json (settings, metrics when labels exist, run time),
 segmentation.png, result.json, fit.pkl (for 'tscdl segment'), posterior.nc (Bayesian models), jackknife.csv
-(--jackknife). Interrupt with Ctrl-C at any time: finished jackknife runs are kept in OUT/checkpoints and reused."""
+(--jackknife). OUT is written all-or-nothing: the run goes into a temporary folder beside OUT and replaces OUT
+whole when it is complete; an OUT that holds another run is refused unless --force. Interrupt with Ctrl-C at any
+time: OUT is left as it was, and finished jackknife runs are kept beside it (.OUT.checkpoints) and reused."""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -34,7 +38,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
     p.add_argument("--model", default="tscdl-point", metavar="NAME",
-                   help="preset name (tscdl-point, bayes-dpgmm, slds) or path to a .toml (default tscdl-point)")
+                   help="preset name (tscdl-point, bayes-dpgmm, arhmm, slds) or path to a .toml (default tscdl-point)")
     p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
                    help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")
@@ -49,8 +53,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
                    help="the paper's condition to generate (default noise-free)")
     g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
+    add_force_option(p)
     add_data_options(p)
     add_thread_option(p)
+    add_parallel_options(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
     return p
@@ -59,11 +65,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.config import load_model
     from tscdl_bayes.errors import InputError
+    from tscdl_bayes.fileio import OutputFolder
     from tscdl_bayes.report.outputs import describe_run, write_outputs
 
     started = time.perf_counter()
     _limits = set_threads(args.threads)  # noqa: F841 (kept alive for the run)
-    check_out(args.out, data=args.data)
+    out = OutputFolder(args.out, force=args.force, protect={"the data folder": args.data})
     preset = load_model(args.model)
     overrides = parse_overrides(args.overrides)
     if args.modality:
@@ -96,15 +103,17 @@ def main(args: argparse.Namespace) -> int:
         demos, data_info["features"] = features_for_run(demos, preset.features, args.data, forced=forced,
                                                         progress=args.progress)
     demos.require(segmenter.modality)
-    segmenter.fit(demos, checkpoint_dir=args.out / "checkpoints")
+    from tscdl_bayes.parallel import parallel_backend
+
+    with parallel_backend(args.jobs, args.dask):  # the jackknife's folds: serial, --jobs N processes or --dask
+        segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
     result = segmenter.result_
     feat = data_info.get("features") or {}
     if feat.get("weights"):
         result.settings["visual_features"] = f"{feat.get('describe', '')}; weights {feat['weights']}"
-    summary = write_outputs(result, demos, args.out, segmenter=segmenter, truth=truth, data_info=data_info,
-                            description=preset.description, started=started)
-    if args.data is None:
-        task.write(args.out / "synthetic", overwrite=True)
+    extra = (lambda folder: task.write(folder / "synthetic")) if args.data is None else None
+    summary = write_outputs(result, demos, out, segmenter=segmenter, truth=truth, data_info=data_info,
+                            description=preset.description, started=started, extra=extra)
     print(describe_run(summary, args.out))
     if feat:
         print(f"  visual features: {feat.get('describe') or feat.get('source')}"

@@ -1,9 +1,12 @@
 """The only module that talks to ArviZ: a Bayesian fit as an InferenceData (``OUT/posterior.nc``).
 
-Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets). Groups:
+Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets).
+
+Everything comes from the result (``SegmentationResult.draws``, :class:`~tscdl_bayes.result.PosteriorDraws`, and
+the ELBO traces in its diagnostics), never from the fitted segmenter. Groups:
 
 - ``posterior`` (chain = 1, draw = S): the change-point model's globals (``global_draws``: stick weights, component
-  means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the SLDS), the transition-state
+  means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the AR-HMM and SLDS), the transition-state
   mixture's globals (prefixed ``ts_``), and from the S joint regime-path draws: per cluster ``cluster_survives``
   and ``cluster_coverage``, per predicted transition (dim ``transition_id``, e.g. ``demo01:K2@22``)
   ``transition_time`` (frame, 1-based; NaN in draws without it) and ``transition_exists``.
@@ -20,11 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.fileio import atomic_path
-from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.result import PosteriorDraws, SegmentationResult
 
-__all__ = ["build_inference_data", "write_posterior"]
+__all__ = [
+    "build_inference_data", "write_posterior", "load_posterior", "regime_draws", "sampler_summary", "plot_trace_png",
+    "plot_forest_png",
+]
+
+#: per-regime summaries a change-point model's ``global_draws`` may export (SLDS / AR-HMM), and regime weights
+REGIME_VARIABLES = ("spectral_radius", "dwell_time")
+WEIGHT_VARIABLES = ("stick_weights", "weights")
 
 
 def _elbo_traces(diag: dict) -> np.ndarray | None:
@@ -42,35 +51,7 @@ def _elbo_traces(diag: dict) -> np.ndarray | None:
     return out
 
 
-def _variables(segmenter, result: SegmentationResult, seed: int) -> tuple[dict, dict]:
-    """name -> (array with leading draw axis, dims) and the coordinates."""
-    S = int(result.n_draws)
-    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
-    cp = segmenter.changepoints_
-    if hasattr(cp, "global_draws"):
-        variables.update(cp.global_draws(S, seed))
-    ts = segmenter.clusterer_
-    if hasattr(ts, "global_draws"):
-        for name, (arr, dims) in ts.global_draws(S, seed).items():
-            variables[f"ts_{name}"] = (arr, tuple(f"ts_{d}" for d in dims))
-    stage = segmenter.stage_
-    pr = stage.pruning
-    variables["cluster_survives"] = (pr.survives.astype(np.int8), ("cluster",))
-    variables["cluster_coverage"] = (pr.coverage.astype(float), ("cluster",))
-    times = np.full((S, len(stage.transitions)), np.nan)
-    for j, (draws, t) in enumerate(stage.event_draws):
-        times[draws, j] = t + 1.0
-    variables["transition_time"] = (times, ("transition_id",))
-    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
-    coords = {
-        "cluster": list(pr.clusters),
-        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
-        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
-    }
-    return variables, coords
-
-
-def _to_inference_data(variables, coords, elbo, elbo_ts, space):
+def _to_inference_data(variables, coords, elbo, elbo_ts, draws: PosteriorDraws):
     import arviz as az
     import xarray as xr
 
@@ -96,14 +77,12 @@ def _to_inference_data(variables, coords, elbo, elbo_ts, space):
         stats["elbo_ts"] = (("ts_restart", "ts_step"), elbo_ts)
     sample_stats = xr.Dataset(stats)
     observed = None
-    if space is not None:
-        x = np.vstack(space.states)
-        demo = np.concatenate([[d] * len(s) for d, s in zip(space.ids, space.states)])
-        frame = np.concatenate([np.arange(1, len(s) + 1) for s in space.states])
+    if draws.states is not None:
+        x = draws.states
         observed = xr.Dataset(
             {"x": (("obs", "state"), x)},
-            coords={"obs": np.arange(len(x)), "state": list(space.columns), "obs_demo": ("obs", demo),
-                    "obs_frame": ("obs", frame)},
+            coords={"obs": np.arange(len(x)), "state": list(draws.state_columns), "obs_demo": ("obs", draws.state_demo),
+                    "obs_frame": ("obs", draws.state_frame)},
         )
     groups = {"posterior": posterior, "sample_stats": sample_stats}
     if observed is not None:
@@ -113,19 +92,146 @@ def _to_inference_data(variables, coords, elbo, elbo_ts, space):
         return az.InferenceData(**groups)
 
 
-def build_inference_data(segmenter, result: SegmentationResult, demos: DemoSet | None = None, seed: int = 0):
-    """The InferenceData of a fitted Bayesian segmenter and its result."""
-    variables, coords = _variables(segmenter, result, seed)
-    elbo = _elbo_traces(getattr(segmenter.changepoints_, "diagnostics_", {}))
-    elbo_ts = _elbo_traces(getattr(segmenter.clusterer_, "diagnostics_", {}))
-    return _to_inference_data(variables, coords, elbo, elbo_ts, getattr(segmenter, "space_", None))
+def build_inference_data(result: SegmentationResult):
+    """The InferenceData of a Bayesian result, from its draws (``result.draws``) and ELBO traces (diagnostics)."""
+    if result.draws is None:
+        raise ValueError("this result carries no posterior draws (a point estimate, predict(), or a loaded result)")
+    diag = result.diagnostics or {}
+    elbo = _elbo_traces(diag.get("changepoints", {}))
+    elbo_ts = _elbo_traces((diag.get("transitions") or {}).get("clusterer", {}))
+    return _to_inference_data(result.draws.variables, result.draws.coords, elbo, elbo_ts, result.draws)
 
 
-def write_posterior(segmenter, result: SegmentationResult, demos: DemoSet | None, path: str | Path) -> Path:
+def write_posterior(result: SegmentationResult, path: str | Path) -> Path:
     """Write ``posterior.nc`` (netCDF4 via h5netcdf) atomically."""
-    idata = build_inference_data(segmenter, result, demos, seed=result.seed or 0)
+    idata = build_inference_data(result)
     if result.settings.get("visual_features"):  # which features (and weights) the states used
         idata.posterior.attrs["visual_features"] = str(result.settings["visual_features"])
     with atomic_path(path) as tmp:
         idata.to_netcdf(str(tmp), engine="h5netcdf")
     return Path(path)
+
+
+# -- reading posterior.nc back (report/inspect.py) --------------------------------------------------------------------
+def load_posterior(path: str | Path):
+    """``OUT/posterior.nc`` as an InferenceData (None when the file is absent or unreadable)."""
+    import arviz as az
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        try:
+            return az.from_netcdf(str(path), engine="h5netcdf")
+        except Exception:  # noqa: BLE001 - a foreign or truncated file: the report says it is unreadable
+            return None
+
+
+def _interval(values: np.ndarray, mass: float = 0.9) -> dict[str, float]:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {"mean": float("nan"), "lo": float("nan"), "hi": float("nan")}
+    q = (1 - mass) / 2
+    return {"mean": float(v.mean()), "lo": float(np.quantile(v, q)), "hi": float(np.quantile(v, 1 - q))}
+
+
+def regime_draws(idata, mass: float = 0.9) -> dict[str, list[dict[str, float]]]:
+    """Per-regime posterior mean and central interval of every per-regime variable the fit exported:
+    ``spectral_radius`` (max |eig A_k|) and ``dwell_time`` (1 / (1 - P_kk)) for the dynamics models, and the
+    regime ``weight`` (stick weights or mixture weights). name -> one dict (mean, lo, hi) per regime index."""
+    out: dict[str, list[dict[str, float]]] = {}
+    if idata is None or "posterior" not in idata.groups():
+        return out
+    post = idata.posterior
+    for name in REGIME_VARIABLES + WEIGHT_VARIABLES:
+        if name not in post.data_vars or post[name].ndim != 3:  # (chain, draw, regime)
+            continue
+        arr = post[name].values.reshape(-1, post[name].shape[-1])
+        key = "weight" if name in WEIGHT_VARIABLES else name
+        if key in out:
+            continue
+        out[key] = [_interval(arr[:, k], mass) for k in range(arr.shape[1])]
+    return out
+
+
+def sampler_summary(idata, var_names: list[str] | None = None):
+    """``az.summary`` (mean, sd, HDI, R-hat, bulk/tail ESS) of the scalar-per-regime globals: the NUTS
+    diagnostics. ``posterior.nc`` holds one chain, so R-hat is the split R-hat of its two halves (a chain still
+    drifting has halves that disagree). A pandas DataFrame, or None when there is nothing to summarise."""
+    import arviz as az
+
+    if idata is None or "posterior" not in idata.groups():
+        return None
+    names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
+    if not names:
+        return None
+    import xarray as xr
+
+    post = idata.posterior[names]
+    if post.sizes["chain"] == 1 and post.sizes["draw"] >= 8:  # one chain: R-hat compares its two halves
+        half = post.sizes["draw"] // 2
+        first = post.isel(draw=slice(0, half))
+        second = post.isel(draw=slice(half, 2 * half)).assign_coords(draw=first["draw"].values)
+        post = xr.concat([first, second], dim="chain").assign_coords(chain=[0, 1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return az.summary(post, hdi_prob=0.9)
+
+
+def _plot_png(draw, path: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        axes = draw()
+    fig = np.ravel(axes)[0].figure
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=80, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def _plot_vars(idata, var_names):
+    names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
+    if not names:
+        names = [v for v in ("transition_time",) if v in idata.posterior.data_vars]
+    return names
+
+
+def plot_trace_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
+    """``az.plot_trace`` of the per-regime globals (or the transition times) saved as a PNG."""
+    import arviz as az
+
+    names = _plot_vars(idata, var_names) if idata is not None else []
+    if not names:
+        return None
+    return _plot_png(lambda: az.plot_trace(idata, var_names=names, compact=True, figsize=(9, 2.2 * len(names))), path)
+
+
+def plot_forest_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
+    """``az.plot_forest`` (90% HDI) of the same variables, one panel each (their scales differ), as a PNG."""
+    import arviz as az
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = _plot_vars(idata, var_names) if idata is not None else []
+    if not names:
+        return None
+    n_rows = max(int(np.prod(idata.posterior[v].shape[2:])) for v in names)
+
+    def draw():
+        fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 0.9 + 0.28 * min(n_rows, 30)),
+                                 squeeze=False)
+        for ax, name in zip(axes[0], names):
+            az.plot_forest(idata, var_names=[name], hdi_prob=0.9, combined=True, ax=ax, textsize=8)
+        return axes
+
+    return _plot_png(draw, path)

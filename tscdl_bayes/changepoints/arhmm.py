@@ -1,7 +1,8 @@
-"""A switching linear dynamical system with a sticky HDP-HMM prior, fitted in Pyro (paper Section III-A, made explicit).
+"""An autoregressive HMM (a switching VAR(1) on the recorded states) with a sticky HDP-HMM prior, in Pyro (paper III-A).
 
 The paper defines transitions through a switched linear system x(t+1) = A_i x(t) + W(t) and finds them with a DP-GMM
-over stacked windows (Moldovan's duality). This model writes the SLDS down and sums the regime sequence out exactly::
+over stacked windows (Moldovan's duality). This model writes the switched system down on the recorded states themselves
+(no latent state, no sensor noise: :mod:`tscdl_bayes.changepoints.slds` adds both) and sums the regimes out exactly::
 
     beta ~ GEM(gamma), truncated at K            stick-breaking weights of the regimes (weak-limit HDP)
     pi0 ~ Dir(alpha beta)                         regime "before" the first step (Pyro's DiscreteHMM convention)
@@ -21,7 +22,7 @@ The chain is marginalised by ``pyro.distributions.DiscreteHMM`` (time-varying em
 (demo, T-1, K); demos of different lengths are padded and the padded steps masked out of the emissions, which leaves
 the marginal likelihood unchanged). The globals are fitted by SVI with a mean-field guide (TraceMeanField_ELBO:
 analytic KL terms), started from k-means + per-cluster least squares + sticky hard EM + evidence merges
-(:mod:`tscdl_bayes.changepoints.slds_init`), with restarts and a decaying learning rate
+(:mod:`tscdl_bayes.changepoints.arhmm_init`), with restarts and a decaying learning rate
 (:mod:`tscdl_bayes.inference.svi`); the guide's Gaussian locations are learned in whitened units around that start
 (one Adam step moves each by about ``lr`` posterior sds, whatever the data size or dimension). Or, for small problems,
 by NUTS (``inference="nuts"``), started at the same point, to validate the SVI posterior.
@@ -50,13 +51,15 @@ from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
 from pyro.infer.autoguide.initialization import init_to_value
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.changepoints.slds_init import RegimeInit, initial_regimes
+from tscdl_bayes.changepoints.arhmm_init import RegimeInit, initial_regimes
 from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
 from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
+from tscdl_bayes.errors import OptionError
+from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import StateSpace, stack_windows
 
-__all__ = ["SLDS", "Steps", "slds_emission", "first_step_logits"]
+__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits"]
 
 _TINY = 1e-30
 
@@ -114,7 +117,7 @@ class Steps(NamedTuple):
         return cls(x_prev, x_next, mask, n)
 
 
-class SLDS(ChangepointModel):
+class ARHMM(ChangepointModel):
     """Sticky HDP-HMM switching linear dynamical system (module docstring) behind the change-point contract.
 
     Parameters
@@ -132,7 +135,7 @@ class SLDS(ChangepointModel):
     inference : ``"svi"`` or ``"nuts"`` (small problems; validates the SVI posterior)
     num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
     restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
-    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``slds_init``)
+    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm_init``)
     nuts_samples, nuts_warmup, nuts_max_tree_depth : NUTS settings
     dtype : ``"float32"`` (SVI speed) or ``"float64"``; posteriors are always computed in float64
     progress : show progress bars (None: when interactive)
@@ -142,7 +145,18 @@ class SLDS(ChangepointModel):
     None after SVI), ``init_`` (the RegimeInit the kept fit started from), ``dim_``, ``diagnostics_``.
     """
 
-    name = "slds"
+    name = "arhmm"
+
+    param_specs = {
+        "n_regimes": Int(lo=2), "noise": Choice("diag", "lowrank"), "noise_rank": Int(lo=1), "gamma": Float(gt=0),
+        "alpha": Float(gt=0), "kappa": Float(ge=0), "a_scale": Float(gt=0), "b_scale": Float(gt=0),
+        "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
+        "inference": Choice("svi", "nuts"), "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0),
+        "min_steps": Int(lo=0), "rtol": Float(ge=0), "restarts": Int(lo=1), "init_dwell": Float(gt=0),
+        "init_em_iters": Int(lo=0), "init_merge": Bool(), "nuts_samples": Int(lo=1), "nuts_warmup": Int(lo=0),
+        "nuts_max_tree_depth": Int(lo=1), "dtype": Choice("float32", "float64"), "progress": Optional(Bool()),
+        "random_state": Optional(Int(lo=0)),
+    }
 
     def __init__(
         self,
@@ -212,7 +226,7 @@ class SLDS(ChangepointModel):
             return 0
         if self.noise == "lowrank":
             return int(self.noise_rank)
-        raise ValueError(f"noise must be 'diag' or 'lowrank', got {self.noise!r}")
+        raise OptionError("noise", self.noise, "one of diag, lowrank", type(self).__name__)
 
     def _model(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
         K, r = self.n_regimes, self._rank
@@ -339,12 +353,12 @@ class SLDS(ChangepointModel):
     # -- fitting ----------------------------------------------------------------------------------------------------
     def _torch_dtype(self):
         if self.dtype not in ("float32", "float64"):
-            raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+            raise OptionError("dtype", self.dtype, "one of float32, float64", type(self).__name__)
         return getattr(torch, self.dtype)
 
-    def fit(self, space: StateSpace) -> "SLDS":
+    def fit(self, space: StateSpace) -> "ARHMM":
         if self.n_regimes < 2:
-            raise ValueError(f"n_regimes must be >= 2, got {self.n_regimes}")
+            raise OptionError("n_regimes", self.n_regimes, "an integer >= 2", type(self).__name__)
         start = time.perf_counter()
         self.dim_ = space.dim
         self.params_, self.samples_ = None, None
@@ -353,7 +367,7 @@ class SLDS(ChangepointModel):
         elif self.inference == "nuts":
             self._fit_nuts(space)
         else:
-            raise ValueError(f"inference must be 'svi' or 'nuts', got {self.inference!r}")
+            raise OptionError("inference", self.inference, "one of svi, nuts", type(self).__name__)
         self.diagnostics_["seconds"] = time.perf_counter() - start
         usage = np.bincount(np.concatenate(self.init_.labels), minlength=self.n_regimes)
         self.diagnostics_["n_regimes_init"] = int((usage > 0).sum())
