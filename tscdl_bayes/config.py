@@ -148,11 +148,12 @@ class ModelPreset:
     segmenter_params: dict[str, Any]
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
+    features: Any = None  # FeatureSettings of the [features] section (how z(t) is made from video)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "preset", path: Path | None = None) -> "ModelPreset":
         data = copy.deepcopy(data)
-        known_sections = {"changepoints", "transitions", *SEGMENTER_SECTIONS, *SECTION_SPECS}
+        known_sections = {"changepoints", "transitions", "features", *SEGMENTER_SECTIONS, *SECTION_SPECS}
         for key in data:
             if key not in known_sections | TOP_KEYS:
                 raise InputError(where, f"unknown key {key!r}",
@@ -168,6 +169,7 @@ class ModelPreset:
         clusterer = tr.pop("clusterer", "point")
         check_value("transitions.clusterer", Choice(*CLUSTERERS), clusterer, where)
         tr_params = cls._validate_params(where, "transitions", tr, _load_class(CLUSTERERS[clusterer]))
+        from tscdl_bayes.features.settings import FeatureSettings
         from tscdl_bayes.segmenter import Segmenter
 
         seg_defaults = Segmenter.param_defaults()
@@ -198,6 +200,7 @@ class ModelPreset:
             segmenter_params=seg_params,
             extra=extra,
             raw=data,
+            features=FeatureSettings.from_dict(data.get("features"), where),  # validated in tscdl_bayes.features
         )
 
     @staticmethod

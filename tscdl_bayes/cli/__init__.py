@@ -22,6 +22,8 @@ COMMANDS = {
     "segment": "segment",
     "report": "report",
     "compare": "compare",
+    "features": "features",
+    "table1": "table1",
 }
 
 
