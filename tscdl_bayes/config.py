@@ -63,6 +63,15 @@ TOP_KEYS = {"name", "description"}
 SECTION_SPECS: dict[str, Any] = {}
 
 
+def _feature_specs():
+    from tscdl_bayes.features.settings import feature_specs
+
+    return feature_specs()
+
+
+SECTION_SPECS["features"] = _feature_specs  # [features]: how z(t) is made from video (tscdl_bayes/features)
+
+
 def models_dir() -> Path:
     """Where presets live: $TSCDL_MODELS; else ``tscdl_bayes/models/`` in an installed wheel (setup.py copies the
     repository's ``models/*.toml`` there at build time); else the repository's ``models/`` folder (a checkout)."""

@@ -29,6 +29,22 @@ EXTRACTORS = tuple(LAYERS)
 ENCODINGS = ("raw", "vlad", "lcd", "bovw")
 REDUCTIONS = ("pca", "grp", "cca", "none")
 NORMALISATIONS = ("imagenet", "frame", "none")
+
+
+def feature_specs() -> dict:
+    """What each ``[features]`` key accepts, for the preset checks of :mod:`tscdl_bayes.config` (one OptionError
+    line before any work). :meth:`FeatureSettings.from_dict` adds the checks across keys (a layer of the chosen
+    network, SIFT's encodings, the crop and rescale boxes)."""
+    from tscdl_bayes.params import Anything, Bool, Choice, Int, Optional, Pair, Str
+
+    return {
+        "extractor": Choice(*EXTRACTORS), "layer": Str(), "weights": Str(), "encoding": Choice(*ENCODINGS),
+        "reduce": Choice(*REDUCTIONS), "dims": Int(lo=1), "crop": Anything(), "rescale": Optional(Pair(Int(lo=1))),
+        "input_size": Int(lo=0, hi=4096), "normalise": Choice(*NORMALISATIONS), "codebook": Int(lo=2, hi=4096),
+        "lcd_dims": Int(lo=1), "n_keypoints": Int(lo=1, hi=10_000), "bfloat16": Bool(), "channels_last": Bool(),
+        "seed": Int(lo=0), "batch_size": Int(lo=1, hi=65_536), "device": Str(), "threads": Int(lo=0, hi=1024),
+        "keep_raw": Bool(), "progress": Optional(Bool()),
+    }
 #: the paper's network input sizes (Caffe: 224 for VGG, 227 for AlexNet; torchvision's AlexNet takes 224 too)
 INPUT_SIZE = {"vgg16": 224, "alexnet": 227, "sift": 112}
 #: settings that change how fast, not what: left out of the cache key
