@@ -339,3 +339,33 @@ def test_paper_synthetic_task_control_noise():
         n_found += len(cps)
     assert hits / total >= 0.9
     assert far / max(n_found, 1) <= 0.2
+
+
+def test_exported_globals_are_the_draws_behind_the_paths(tiny_space):
+    """Draw s of global_draws is the draw posterior() sampled path s from: FFBS rerun on the exported globals, with
+    the posterior's own generator protocol, gives every draw's path (and so its transitions) back exactly."""
+    from tscdl_bayes.changepoints.slds import _safe_log
+    from tscdl_bayes.inference.hmm import hmm_sample_paths
+
+    _, space = tiny_space
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        model = SLDS(n_regimes=3, restarts=1, num_steps=120, min_steps=100, progress=False, random_state=0,
+                     dtype="float64").fit(space)
+    S, seed = 6, 3
+    post = model.posterior(space, n_draws=S, seed=seed)
+    g = model.global_draws(S, seed=seed)
+    exported = {"A": g["A"][0], "b": g["b"][0], "sd": g["noise_sd"][0], "P": g["transition"][0],
+                "pi0": g["pi0"][0], "W": None}
+    exported = {k: (None if v is None else torch.as_tensor(v)) for k, v in exported.items()}
+    rng = np.random.default_rng(seed)
+    model._draw_globals(S, rng)  # posterior() draws the globals first, then seeds its path generator
+    gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+    steps = Steps.of(space, torch.float64)
+    ll = model._loglik(exported, steps)
+    init = first_step_logits(exported["pi0"], exported["P"])[:, None, :]
+    paths = hmm_sample_paths(init, _safe_log(exported["P"])[:, None, None], ll, 1, steps.mask, generator=gen).paths[0]
+    for i, n in enumerate(steps.lengths):
+        np.testing.assert_array_equal(paths[:, i, :n].numpy(), post.paths[i])
+    # and the draws differ from one another (the check above is not about one repeated draw)
+    assert not np.allclose(g["A"][0][0], g["A"][0][1])

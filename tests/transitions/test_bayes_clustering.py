@@ -211,3 +211,13 @@ def test_wide_correlated_parts_are_not_split_by_demo():
     names = np.asarray(c.labels_)
     assert len(np.unique(names)) == 3
     assert adjusted_rand_score(truth, names) == 1.0
+
+
+def test_exported_globals_are_the_draws_assign_used(fitted):
+    """Draw s of the export is the joint draw of the globals that ``assign`` uses for regime-path draw s."""
+    g = fitted.global_draws(n_draws=4, seed=5)
+    for s in range(4):
+        used, _ = fitted._draw_globals(s, 5)
+        for name, value in used.items():
+            if name in g:
+                np.testing.assert_array_equal(g[name][0][s], value.numpy())

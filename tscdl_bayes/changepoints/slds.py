@@ -560,11 +560,11 @@ class SLDS(ChangepointModel):
             raise ValueError(f"the SLDS was fitted on {self.dim_}-d states, these are {space.dim}-d")
         S = max(1, int(n_draws))
         rng = np.random.default_rng(seed)
+        draws = self._draw_globals(S, rng)  # first, as in global_draws: draw s of the export is the one behind path s
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         steps = Steps.of(space, torch.float64)
         D, Tm, d = steps.x_prev.shape
         K = self.n_regimes
-        draws = self._draw_globals(S, rng)
         chunk = max(1, int(1e7 // max(1, D * Tm * K * max(d, K))))  # draws per pass, bounding memory
         smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
         stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)

@@ -465,12 +465,15 @@ class BayesNestedClusterer(TransitionClusterer):
         return out
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
-        """Draws of the globals for ArviZ (standardised units): outer/inner weights, means, sds (and factors)."""
+        """Draws of the globals for ArviZ (standardised units): outer/inner weights, means, sds (and factors).
+
+        Draw s is the one ``assign`` used for the candidates of regime-path draw s (``_draw_globals(s, seed)``), so
+        the export holds joint draws."""
         if getattr(self, "guide_", None) is None:
             return {}
-        gen = torch.Generator().manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
         S = max(1, int(n_draws))
-        d = self.guide_.sample(S, generator=gen)
+        per_draw = [self._draw_globals(s, seed)[0] for s in range(S)]
+        d = {k: torch.stack([g[k] for g in per_draw]) for k in per_draw[0]}
         out = {"outer_weights": (torch.exp(_log_pi(d.get("outer_beta"), self.K1_, (S,))).numpy(), ("outer_component",))}
         dims = {
             "outer_mu": ("outer_component", "outer_feature"), "outer_sigma": ("outer_component", "outer_feature"),
