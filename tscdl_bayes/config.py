@@ -10,7 +10,7 @@ a wrong type is an error naming the key (and the file), never a silently ignored
     [changepoints] model = "point" | "dpgmm" | "slds", then any keyword of that model's class
     [transitions]  clusterer = "point" | "bayes", then any keyword of that clusterer's class
     [pruning]      rho, level, weights
-    [posterior]    n_draws, interval, min_p, event_method, min_gap, interval_pad, fit_draws
+    [posterior]    n_draws, interval, min_p, event_method, min_gap, fit_draws
     [jackknife]    method, alpha4
 
 ``ModelPreset.build(**overrides)`` takes ``section.key=value`` overrides (the CLI's ``--set``).
@@ -47,7 +47,7 @@ SEGMENTER_SECTIONS = {
     "states": {"modality": "modality", "standardize": "standardize"},
     "pruning": {"rho": "rho", "level": "pruning_level", "weights": "weights"},
     "posterior": {"n_draws": "n_draws", "interval": "interval", "min_p": "min_p", "event_method": "event_method",
-                  "min_gap": "min_gap", "interval_pad": "interval_pad",
+                  "min_gap": "min_gap",
                   "fit_draws": "fit_draws"},
     "jackknife": {"method": "jackknife_method", "alpha4": "alpha4"},
 }

@@ -83,8 +83,6 @@ class Segmenter:
     event_method : how draws' times are grouped into events ("kmeans" or "dpgmm")
     min_gap : change points of one draw closer than this many frames are one transition (the last of them);
         0 keeps the paper's raw rule (see transitions/candidates.py)
-    interval_pad : frames added on each side of a transition's credible interval for the window's resolution
-        (see transitions/stage.py); 0 for models that see single steps
     fit_draws : the transition-state mixture is fitted on the candidates of this many evenly spaced draws (0: all)
     jackknife : also run the leave-one-out jackknife (Section IV-B)
     jackknife_method, alpha4 : temporal clustering of the jackknife's transitions (paper: DP-GMM, alpha4)
@@ -108,7 +106,6 @@ class Segmenter:
         min_p: float = 0.05,
         event_method: str = "kmeans",
         min_gap: int = 0,
-        interval_pad: int = 0,
         fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
@@ -129,7 +126,6 @@ class Segmenter:
         self.min_p = min_p
         self.event_method = event_method
         self.min_gap = min_gap
-        self.interval_pad = interval_pad
         self.fit_draws = fit_draws
         self.jackknife = jackknife
         self.jackknife_method = jackknife_method
@@ -160,7 +156,7 @@ class Segmenter:
     def _stage_settings(self) -> StageSettings:
         return StageSettings(
             rho=self.rho, level=self.pruning_level, interval=self.interval, min_p=self.min_p,
-            event_method=self.event_method, min_gap=self.min_gap, interval_pad=self.interval_pad,
+            event_method=self.event_method, min_gap=self.min_gap,
             fit_draws=self.fit_draws,
         )
 

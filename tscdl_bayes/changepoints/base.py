@@ -39,6 +39,10 @@ class RegimePosterior:
         p(z(frames[j]) = k | data), averaged over draws of the globals.
     n_regimes : int
         K, the truncation (regimes are 0..K-1; not all need be used).
+    straddle : tuple of int
+        The frame offsets u such that a change point at frame c is consistent with a change of the underlying
+        process at frame c + u: (0,) for a model of single frames; a model that sees the data through windows of
+        offsets o_min..o_max cannot tell c + o_min + 1, ..., c + o_max apart (``transitions.stage``).
     """
 
     frames: list[np.ndarray]
@@ -48,6 +52,7 @@ class RegimePosterior:
     n_regimes: int
     marginals: list[np.ndarray] | None = None
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    straddle: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
         n = len(self.frames)

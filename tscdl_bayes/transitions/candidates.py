@@ -32,6 +32,8 @@ class Candidates:
     weight: np.ndarray
     rel_time: np.ndarray
     n_draws: int
+    #: the posterior's straddle offsets (``RegimePosterior.straddle``)
+    straddle: tuple[int, ...] = (0,)
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -39,7 +41,7 @@ class Candidates:
     def subset(self, mask: np.ndarray) -> "Candidates":
         return Candidates(
             self.draw[mask], self.demo[mask], self.frame[mask], self.kin[mask], self.vis[mask],
-            self.weight[mask], self.rel_time[mask], self.n_draws,
+            self.weight[mask], self.rel_time[mask], self.n_draws, self.straddle,
         )
 
 
@@ -86,4 +88,5 @@ def collect_candidates(posterior: RegimePosterior, space: StateSpace, min_gap: i
         weight=np.full(len(frame), 1.0 / S),
         rel_time=rel,
         n_draws=S,
+        straddle=tuple(int(u) for u in getattr(posterior, "straddle", (0,))),
     )

@@ -8,11 +8,18 @@ Given a :class:`RegimePosterior` (S joint draws of each demo's regime path; S = 
    regime-path draw (steps 9-13);
 3. the weighted pruning rule is applied per draw (steps 14-16, Section IV-D), giving P(survives) per cluster;
 4. per demo, the candidates kept in their draw are grouped in time into events (:mod:`events`): P(exists) is the
-   fraction of draws with the event, and its time has a posterior mean and credible interval. ``interval_pad``
-   frames are added on each side of the interval for models that see the data through windows: a window of
-   length w straddles a boundary for w - 1 frames, so which frame the draws call the change is only resolved to
-   within the window's half-width, whatever the posterior's certainty about the window sequence. An event's cluster
-   is the one most of its draws put it in (``p_cluster`` in the diagnostics says how sure that is).
+   fraction of draws with the event, and its time has a posterior median, mean and credible interval. An event's
+   cluster is the one most of its draws put it in (``p_cluster`` in the diagnostics says how sure that is).
+
+The time of an event in a draw is the draw's change point c plus a straddle offset u (``RegimePosterior.straddle``,
+derived, not tuned): a model that sees the data through windows of offsets o_min..o_max has w - 2 windows that
+straddle a change at frame T, and their regime (old or new) is not evidence about T. Change point c (the last
+window labelled with the old regime) is therefore consistent with T = c + u for u = o_min + 1, ..., o_max (for the
+paper's centred window of 3, u = 0 or 1: T = c when the straddling window took the old regime, T = c + 1 when it
+took the new one), and without a reason to prefer one the posterior of T given c spreads evenly over them. Each
+draw gets one u per event, balanced over the draws (a random permutation of the draws, seeded by demo and event),
+so the intervals and the median come from the posterior alone, with no fixed padding, and the median is not
+pulled to the early side. Models of single steps (the AR-HMM) have u = 0.
 
 For the point estimate every kept candidate is a transition, and probabilities and intervals stay unknown (NaN).
 """
@@ -32,7 +39,7 @@ from tscdl_bayes.transitions.clustering import TransitionClusterer
 from tscdl_bayes.transitions.events import credible_interval, group_events
 from tscdl_bayes.transitions.pruning import PruningResult, outer_of, prune_draws
 
-__all__ = ["StageSettings", "StageOutput", "transition_stage", "summarise"]
+__all__ = ["StageSettings", "StageOutput", "transition_stage", "summarise", "straddle_offsets"]
 
 
 @dataclass
@@ -45,7 +52,6 @@ class StageSettings:
     min_p: float = 0.05
     event_method: str = "kmeans"
     min_gap: int = 0
-    interval_pad: int = 0
     fit_draws: int = 25
 
 
@@ -80,6 +86,16 @@ def transition_stage(
     else:
         labels = np.zeros(0, dtype=str)
     return summarise(cand, labels, space, weights, settings, clusterer=clusterer)
+
+
+def straddle_offsets(straddle, draws: np.ndarray, n_draws: int, key) -> np.ndarray:
+    """The straddle offset u of each of ``draws`` for one event (module docstring): u = straddle[pi(s) mod m] for
+    a permutation pi of the n_draws draws seeded by ``key``, so every offset gets the same share of the draws."""
+    straddle = np.asarray(straddle, dtype=float)
+    if len(straddle) <= 1:
+        return np.full(len(draws), straddle[0] if len(straddle) else 0.0)
+    perm = np.random.default_rng([int(k) for k in key]).permutation(max(int(n_draws), 1))
+    return straddle[perm[np.asarray(draws, dtype=int)] % len(straddle)]
 
 
 def _fit_rows(cand: Candidates, fit_draws: int) -> tuple[np.ndarray, int]:
@@ -131,16 +147,20 @@ def summarise(
             labs = labels[rows[ev.index]].tolist()
             name, count = Counter(labs).most_common(1)[0]
             p_cluster.setdefault(demo_id, []).append(count / len(labs))
-            event_draws.append((ev.draws, ev.times))
+            times = ev.times + straddle_offsets(cand.straddle, ev.draws, S, (i, len(event_draws)))
+            times = np.clip(times, 0.0, float(space.lengths[i] - 1))
+            lo, hi = credible_interval(times, settings.interval)
+            median = float(np.quantile(times, 0.5))
+            event_draws.append((ev.draws, times))
             transitions.append(
                 Transition(
                     demo=demo_id,
-                    frame=int(round(ev.median)),
+                    frame=int(round(median)),
                     cluster=str(name),
                     p_exists=float(ev.p),
-                    t_mean=ev.mean,
-                    t_lo=max(0.0, ev.lo - settings.interval_pad),
-                    t_hi=min(float(space.lengths[i] - 1), ev.hi + settings.interval_pad),
+                    t_mean=float(times.mean()),
+                    t_lo=lo,
+                    t_hi=hi,
                 )
             )
     clusters = []
