@@ -233,3 +233,22 @@ def test_bad_parameters_are_input_errors(space):
     for kw in (dict(guide="laplace"), dict(init="random"), dict(covariance="banded"), dict(tempering=2.0)):
         with pytest.raises(InputError):
             BayesDPGMM(num_steps=2, restarts=1, **kw).fit(space)
+
+
+def test_exported_globals_are_the_draws_behind_the_paths(fitted, space):
+    """Draw s of global_draws is the draw posterior() sampled path s from: the responsibilities recomputed from the
+    exported globals of each draw, sampled with the posterior's generator protocol, give every path back."""
+    S, seed = 5, 4
+    post = fitted.posterior(space, n_draws=S, seed=seed)
+    g = fitted.global_draws(S, seed=seed)
+    win, X = fitted._rows(space)
+    Xt = torch.as_tensor(fitted.scaler_.transform(X), dtype=torch.float64)
+    gen = torch.Generator().manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
+    fitted.guide_.sample(S, generator=gen)  # posterior() draws the globals first, from this generator
+    for s in range(S):
+        draw = {k: torch.as_tensor(g[k][0][s]) for k in ("beta", "mu", "sigma", "W")}
+        p = torch.exp(fitted._log_resp(Xt, draw))
+        path = torch.multinomial(p, 1, replacement=True, generator=gen)[:, 0].numpy()
+        for i in range(len(space.ids)):
+            np.testing.assert_array_equal(path[win.rows(i)], post.paths[i][s])
+    assert post.straddle == (0, 1)  # the centred window of 3: a change at c is one at frame c or c + 1

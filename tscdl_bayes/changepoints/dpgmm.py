@@ -18,18 +18,30 @@ Algorithm 1, steps 4-8, with every quantity a posterior rather than a point:
    model with z hidden by ``poutine.block``), or a point (``AutoDelta``, ``guide="map"``);
 5. change points: t where z(t) != z(t+1) within a demo (step 8).
 
-Defaults, chosen on the paper's synthetic task (6 demos, seeds 0-2, 200 draws, the full pipeline with the Bayesian
-nested clusterer and ``min_gap=3``): rank 1 (a line per regime: constant-velocity segments; rank 2 lets one
-component span two segments that meet at a corner), sigma ~ LogNormal(log 0.17, 0.5) (the noise-free task needs a
-floor, or every corner's 2-3 straddling windows become a regime; the noisy ones need room), both tempering powers
-1/window (boundary F1 0.93-1.00, 90% interval coverage 0.83-1.00 per condition, mean width 0-5 frames; untempered:
-coverage 0.5-0.7), 3 restarts of at most 400 steps, k-means start at the DP prior's expected number of clusters.
+Tempering. Each frame appears in ``window`` overlapping rows, so the product of the rows' likelihoods counts its
+evidence ``window`` times. The fit raises each row's marginal likelihood sum_k pi_k N(x_n | k) to the power
+tau = 1/window (``tempering``), so N rows weigh as much as the N frames they are built from. The model this
+defines per row is p(z_n | x_n, globals) p(x_n | globals)^tau: its marginal is what the fit uses, and its
+conditional is the ordinary Bayes rule, so given a draw of the globals the regime posterior is
+p_s(z_n = k | x_bar_n) = pi_k N(x_n | k) / sum_j pi_j N(x_n | j), untempered. The power is a statement about how
+much evidence the rows hold about the globals, fixed by the window length, not a calibration knob. Which frame a
+change point between two windows stands for is a separate question (the straddle term of
+``transitions/stage.py``; ``RegimePosterior.straddle``).
+
+Defaults, chosen on the tuning seeds of ``benchmarks/synthetic_conditions.py`` (``TUNING_SEEDS``; the benchmarks
+report only the held-out seeds): rank 1 (a line per regime: constant-velocity segments; rank 2 lets one component
+span two segments that meet at a corner), sigma ~ LogNormal(log 0.17, 1.5). With the narrower noise_sd 0.5, sensor
+noise (d2 = 0.25) lets one broad component explain all four reaches better than four narrow ones: on tuning seeds
+3 and 8 the collapsed fit had the best ELBO of the restarts (-812 against -826 and -840) and a start from the true
+segmentation scored worse (-856), so more restarts or a better ranking of them could not help; the prior was the
+cause (narrow sigma is cheap only when noise is small). 3 restarts of at most 400 steps, k-means start at the DP
+prior's expected number of clusters.
 
 Given a draw of the globals the z's are conditionally independent, so the posterior over regime paths is exact
-per draw: p_s(z_n = k | x_bar_n) by Bayes' rule (tempered by ``assignment_temperature``), and a path draw is one
-categorical draw per row (vectorised and exact; with ``assignment_temperature=None`` it is what ``infer_discrete``
-at temperature 1 samples, without the Pyro round trip). ``p_transition`` averages
-1 - sum_k p_s(z_t = k) p_s(z_{t+1} = k) over the draws of the globals.
+per draw: p_s(z_n = k | x_bar_n) by Bayes' rule, and a path draw is one categorical draw per row (vectorised and
+exact; what ``infer_discrete`` at temperature 1 samples, without the Pyro round trip). ``p_transition`` averages
+1 - sum_k p_s(z_t = k) p_s(z_{t+1} = k) over the draws of the globals: exact per draw given the globals, averaged
+over the mean-field posterior of the globals.
 
 The building blocks (component priors, the vectorised component log-likelihoods, initialisation from labels) are
 module-level functions, shared with the nested transition-state mixture (``transitions/bayes_clustering.py``).
@@ -346,16 +358,12 @@ class BayesDPGMM(ChangepointModel):
     alpha_prior : (shape, rate) of a Gamma prior on alpha; ``None`` keeps alpha fixed
     covariance, rank : ``lowrank`` with ``rank`` factors (default), ``diagonal`` or ``full``
     mean_scale, noise_scale, noise_sd, factor_scale, lkj : component priors (``ComponentPrior``), standardised units
-    tempering : power tau of the likelihood in the fit (``poutine.scale`` on the data plate: the marginal
-        sum_k pi_k N(x_n | k) enters as its tau-th power); ``"window"`` = 1/window, since each frame appears in
-        ``window`` overlapping rows and the product over rows counts its evidence that many times. Widens the
-        posterior of the globals; ``None`` = 1
-    assignment_temperature : power of pi_k N(x_n | k) in the regime posterior of each row (``posterior``):
-        p_s(z_n = k) is proportional to (pi_k N(x_n | k))^tau_z, i.e. the rows are tempered as in ``tempering`` but
-        inside the sum. ``"window"`` (default) = 1/window; ``None`` = 1 gives the untempered conditional (what
-        ``infer_discrete`` at temperature 1 samples). Untempered, the windows' overlapping evidence makes the rows
-        next to a boundary near-certain, and the 90% intervals of transition times cover the truth for 50-70% of
-        the synthetic task's transitions; at 1/window, for ~85-90% (module docstring, "Defaults")
+    tempering : power tau of each row's marginal likelihood sum_k pi_k N(x_n | k) in the fit (``poutine.scale`` on
+        the data plate); ``"window"`` (default) = 1/window, since each frame appears in ``window`` overlapping rows
+        and the product over rows counts its evidence that many times (module docstring, "Tempering"); ``None`` = 1.
+        The regime posterior given the globals is the exact Bayes rule, p_s(z_n = k) proportional to
+        pi_k N(x_n | k): the tempered model is p(z_n | x_n, globals) p(x_n | globals)^tau, whose marginal is what the
+        fit uses and whose conditional is that rule, so one model gives both
     guide : ``normal`` (AutoNormal, mean field) or ``map`` (AutoDelta)
     init : ``kmeans`` (k-means++ on the rows) or ``sklearn`` (the point-estimate DP-GMM's labels)
     init_components : clusters of the k-means start; ``None``: the DP prior's expected count for N rows, varied by
@@ -385,11 +393,10 @@ class BayesDPGMM(ChangepointModel):
         rank: int = 1,
         mean_scale: float = 1.0,
         noise_scale: float = 0.17,
-        noise_sd: float = 0.5,
+        noise_sd: float = 1.5,
         factor_scale: float = 1.0,
         lkj: float = 1.0,
         tempering: float | str | None = "window",
-        assignment_temperature: float | str | None = "window",
         guide: str = "normal",
         init: str = "kmeans",
         init_components: int | None = None,
@@ -420,7 +427,6 @@ class BayesDPGMM(ChangepointModel):
         self.factor_scale = factor_scale
         self.lkj = lkj
         self.tempering = tempering
-        self.assignment_temperature = assignment_temperature
         self.guide = guide
         self.init = init
         self.init_components = init_components
@@ -566,7 +572,7 @@ class BayesDPGMM(ChangepointModel):
         comps = {k: g[k] for k in ("mu", "sigma", "W", "L") if k in g}
         ll = component_log_prob(X, comps, self.prior_)  # (*B, K, N)
         ll = ll.transpose(-1, -2) + self._log_weights(g)[..., None, :]
-        return torch.log_softmax(ll * self._power("assignment_temperature"), dim=-1)
+        return torch.log_softmax(ll, dim=-1)
 
     def _require_fit(self):
         if not hasattr(self, "guide_"):
@@ -616,9 +622,11 @@ class BayesDPGMM(ChangepointModel):
         diag = dict(self.diagnostics_)
         diag["n_draws"] = S
         diag["path_sampler"] = "exact categorical per row given each draw of the globals"
+        offsets = win.offsets
         return RegimePosterior(
             frames=frames, paths=path_list, p_transition=ptr_list, map_path=map_list, n_regimes=K,
             marginals=marg_list, diagnostics=diag,
+            straddle=tuple(range(int(offsets.min()) + 1, int(offsets.max()) + 1)) or (0,),
         )
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
