@@ -6,6 +6,9 @@ true transition frames by the 90% credible intervals and their mean width. Avera
 with per-demo target noise off (the paper's noise-free case) unless --target-noise. Visual features (modality Z,
 K+Z) need a feature extractor, which this version does not ship; the table covers modality K.
 
+Seeds: the defaults of every model were chosen on ``TUNING_SEEDS``; the table reports the first --seeds of
+``HELD_OUT_SEEDS`` (``--tuning`` reports the tuning seeds instead, for development only).
+
     python benchmarks/synthetic_conditions.py [--models tscdl-point bayes-dpgmm slds] [--seeds 3] [--demos 6]
 """
 
@@ -23,6 +26,11 @@ from tscdl_bayes.config import load_model
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.report.evaluate import evaluate
 
+#: seeds the defaults were chosen on (issue 12's diagnosis included): never reported
+TUNING_SEEDS = tuple(range(0, 10))
+#: seeds no default was chosen on: the only ones the benchmarks report
+HELD_OUT_SEEDS = tuple(range(100, 200))
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -30,19 +38,22 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--demos", type=int, default=6)
     ap.add_argument("--target-noise", action="store_true")
+    ap.add_argument("--tuning", action="store_true", help="use the tuning seeds (development only; not reported)")
     ap.add_argument("--threads", type=int, default=1, help="torch and BLAS threads (1, as the CLI's default)")
     args = ap.parse_args(argv)
     _limits = set_threads(args.threads)  # noqa: F841
     warnings.simplefilter("ignore")
     head = f"{'model':<12} {'condition':<14} {'F1':>5} {'frameNMI':>8} {'TS-NMI':>7} {'cover90':>7} {'width':>6} {'s/fit':>6}"
-    print(f"synthetic task, modality K, {args.demos} demos, {args.seeds} seeds"
+    seeds = list((TUNING_SEEDS if args.tuning else HELD_OUT_SEEDS)[: args.seeds])
+    print(f"synthetic task, modality K, {args.demos} demos, {'tuning' if args.tuning else 'held-out'} seeds "
+          f"{seeds[0]}..{seeds[-1]}"
           f"{', target noise' if args.target_noise else ''}; mean over seeds")
     print(head)
     for model in args.models:
         preset = load_model(model)
         for cond, kw in SYNTHETIC_CONDITIONS.items():
             rows = []
-            for seed in range(args.seeds):
+            for seed in seeds:
                 task = synthesize(args.demos, seed=seed, target_noise=args.target_noise, **kw)
                 seg = preset.build(random_state=seed)
                 t = time.perf_counter()

@@ -58,13 +58,22 @@ def test_same_seed_same_output(noise_free):
     assert again.to_frame().equals(result.to_frame())
 
 
+#: the first of benchmarks/synthetic_conditions.py's HELD_OUT_SEEDS: no default was chosen on it
+HELD_OUT_SEED = 100
+
+
 @pytest.mark.slow
-def test_intervals_cover_the_truth_across_the_four_conditions_and_stay_sharp():
-    """The headline figures: 90% intervals contain >= 85% of true transitions, mean width <= 6 frames."""
+def test_intervals_are_calibrated_and_the_median_unbiased_on_a_held_out_seed():
+    """The headline figures on a seed no default was tuned on, four conditions pooled (24 demos, 96 transitions):
+    90% intervals cover 75-100% of the true transitions (the benchmark's target is 85-95% over 20 seeds; one seed
+    varies), mean width <= 5 frames, and the posterior median is neither early nor late by more than half a frame
+    on average (before the straddle term it was a frame early for about half the transitions)."""
+    from tscdl_bayes.metrics import _matching
+
     n_true = n_cov = 0
-    widths = []
+    widths, errors = [], []
     for name, condition in SYNTHETIC_CONDITIONS.items():
-        task, _, result = _fit(1, **condition)
+        task, _, result = _fit(HELD_OUT_SEED, **condition)
         ids = task.demos.ids
         rows = {d: result.transitions_for(d, 0.5) for d in ids}
         cov = interval_scores(
@@ -74,8 +83,12 @@ def test_intervals_cover_the_truth_across_the_four_conditions_and_stay_sharp():
         n_true += cov.n_true
         n_cov += cov.n_covered
         widths.append(cov.mean_width)
-    assert n_cov / n_true >= 0.85, (n_cov, n_true)
-    assert np.nanmean(widths) <= 6.0, widths
+        for d in ids:
+            frames = np.array([t.frame for t in rows[d]], dtype=int)
+            errors += [float(frames[j] - task.truth[d][i]) for i, j in _matching(task.truth[d], frames, 3)]
+    assert 0.75 <= n_cov / n_true <= 1.0, (n_cov, n_true)
+    assert np.nanmean(widths) <= 5.0, widths
+    assert abs(np.mean(errors)) <= 0.5, np.mean(errors)
 
 
 def test_cli_writes_posterior_nc_that_arviz_reads(tmp_path):

@@ -6,7 +6,10 @@ Written against arviz 0.23 (``az.InferenceData`` of xarray Datasets). Groups:
   means and covariance factors, or A_k, b_k, Q_k and the transition matrix for the SLDS), the transition-state
   mixture's globals (prefixed ``ts_``), and from the S joint regime-path draws: per cluster ``cluster_survives``
   and ``cluster_coverage``, per predicted transition (dim ``transition_id``, e.g. ``demo01:K2@22``)
-  ``transition_time`` (frame, 1-based; NaN in draws without it) and ``transition_exists``.
+  ``transition_time`` (frame, 1-based; NaN in draws without it; a window model's straddle offset included,
+  ``transitions/stage.py``) and ``transition_exists``. These are joint draws: draw s of every global is the draw
+  behind regime path s (the change-point model's ``global_draws`` and ``posterior`` share one random stream; the
+  transition-state mixture's draw s is the one that clustered path s's candidates).
 - ``sample_stats``: ``elbo`` per restart and step (NaN-padded), and ``elbo_ts`` for the transition-state mixture.
 - ``observed_data``: the states x(t) the model saw, with each row's demo and 1-based frame as coordinates.
 

@@ -1,0 +1,363 @@
+"""Are the Bayesian models' transition intervals calibrated? Out-of-sample coverage and simulation-based calibration.
+
+1. Coverage (the paper's synthetic task, Section V-C.1, all four conditions, 6 demos each). For every held-out seed
+   (``HELD_OUT_SEEDS``; the seeds used to choose defaults, ``TUNING_SEEDS``, are never reported) and every Bayesian
+   model: each true transition is matched to at most one predicted transition within +-3 frames (the matching of
+   ``metrics.boundary_scores``); it is covered at level q when the central q interval of the matched transition's
+   posterior times (``stage.event_draws``, the times the export holds) contains it. Unmatched true transitions count
+   as not covered. Reported pooled and per condition at q = 50/80/90/95%: empirical coverage, mean width
+   (hi - lo, frames), the mean signed error of the posterior median (median - truth, matched transitions), and the
+   boundary F1 per seed (mean and worst decile). Next to them, on the same true transitions, the jackknife window of
+   the point estimate (``tscdl-point`` with the jackknife, Section IV-B), read as mean +- z_q sd.
+2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the true
+   first transition time among the posterior draws' first transition times (ties broken at random); a rank histogram
+   and a chi-square test of uniformity. ``bayes-dpgmm`` is run with window 1 (its prior is a prior over single rows;
+   with overlapping windows no data set is drawn from it) on one demo of iid rows; the AR-HMM (``slds``) on one demo
+   simulated from its sticky HDP-HMM prior, states not standardised.
+
+Results go to ``--out`` (JSON lines, one per fit, so an interrupted run resumes where it stopped; ``calibration.png``
+with the coverage curves and the rank histograms) and a table on stdout.
+
+    python benchmarks/calibration.py [--seeds 20] [--models bayes-dpgmm slds] [--sbc 30] [--out /tmp/calibration]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from synthetic_conditions import HELD_OUT_SEEDS, TUNING_SEEDS  # noqa: E402
+
+LEVELS = (0.5, 0.8, 0.9, 0.95)
+TOL = 3
+
+
+# -- coverage on the synthetic task ------------------------------------------------------------------------------------
+def _central(times: np.ndarray, q: float) -> tuple[float, float]:
+    from tscdl_bayes.transitions.events import credible_interval
+
+    return credible_interval(np.asarray(times, dtype=float), q)
+
+
+def score_bayesian(seg, task) -> list[dict]:
+    """One record per true transition: matched or not, the matched posterior's intervals, median and F1 inputs."""
+    from tscdl_bayes.metrics import boundary_scores_many
+    from tscdl_bayes.metrics import _matching  # the matching every interval score uses
+
+    res = seg.result_
+    stage = seg.stage_
+    rows = []
+    by_demo: dict[str, list[int]] = {}
+    for j, t in enumerate(res.transitions):
+        if t.p_exists >= 0.5:
+            by_demo.setdefault(t.demo, []).append(j)
+    for d in res.demo_ids:
+        truth = np.asarray(task.truth[d], dtype=int)
+        idx = by_demo.get(d, [])
+        pred = np.array([res.transitions[j].frame for j in idx], dtype=int)
+        match = dict(_matching(truth, pred, TOL))
+        for i, T in enumerate(truth):
+            rec = {"demo": d, "truth": int(T), "matched": i in match}
+            if i in match:
+                times = stage.event_draws[idx[match[i]]][1]
+                rec["median"] = float(np.quantile(times, 0.5))
+                rec["frame"] = int(res.transitions[idx[match[i]]].frame)
+                for q in LEVELS:
+                    lo, hi = _central(times, q)
+                    rec[f"lo{q}"], rec[f"hi{q}"] = lo, hi
+            rows.append(rec)
+    pred_all = res.predicted_frames(0.5)
+    _, _, f1 = boundary_scores_many([task.truth[d] for d in res.demo_ids], [pred_all[d] for d in res.demo_ids], TOL)
+    return rows, float(f1)
+
+
+def score_jackknife(res, task) -> list[dict]:
+    """The point estimate's jackknife windows on the same true transitions (mean +- z_q sd, Gaussian)."""
+    from scipy.stats import norm
+
+    from tscdl_bayes.metrics import _matching
+
+    rows = []
+    for d in res.demo_ids:
+        truth = np.asarray(task.truth[d], dtype=int)
+        ts = [t for t in res.transitions_for(d, 0.0) if np.isfinite(t.jk_mean)]
+        pred = np.array([t.frame for t in ts], dtype=int)
+        match = dict(_matching(truth, pred, TOL))
+        for i, T in enumerate(truth):
+            rec = {"demo": d, "truth": int(T), "matched": i in match}
+            if i in match:
+                t = ts[match[i]]
+                rec["median"] = float(t.jk_mean)
+                for q in LEVELS:
+                    z = float(norm.ppf(0.5 + q / 2))
+                    rec[f"lo{q}"], rec[f"hi{q}"] = t.jk_mean - z * t.jk_sd, t.jk_mean + z * t.jk_sd
+            rows.append(rec)
+    return rows
+
+
+def run_fit(model: str, cond: str, seed: int, demos: int) -> dict:
+    from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS
+    from tscdl_bayes.config import load_model
+    from tscdl_bayes.data.synthetic import synthesize
+
+    task = synthesize(demos, seed=seed, **SYNTHETIC_CONDITIONS[cond])
+    t0 = time.perf_counter()
+    if model == "jackknife":
+        seg = load_model("tscdl-point").build(random_state=seed, jackknife=True)
+        seg.fit(task.demos)
+        rows, f1 = score_jackknife(seg.result_, task), float("nan")
+    else:
+        seg = load_model(model).build(random_state=seed)
+        seg.fit(task.demos)
+        rows, f1 = score_bayesian(seg, task)
+    return {"model": model, "condition": cond, "seed": seed, "f1": f1, "rows": rows,
+            "seconds": time.perf_counter() - t0}
+
+
+def summarise(records: list[dict], models, conditions, jk_seeds=()) -> dict:
+    """Per model: each condition, all pooled, and pooled over the seeds the jackknife ran on ("jackknife seeds")."""
+    out = {}
+    for m in models:
+        for cond in list(conditions) + ["pooled", "jackknife seeds"]:
+            recs = [r for r in records if r["model"] == m and (cond in ("pooled", "jackknife seeds")
+                                                                or r["condition"] == cond)]
+            if cond == "jackknife seeds":
+                recs = [r for r in recs if r["seed"] in jk_seeds]
+            rows = [row for r in recs for row in r["rows"]]
+            if not rows:
+                continue
+            matched = [row for row in rows if row["matched"]]
+            entry = {"n_seeds": len({(r["condition"], r["seed"]) for r in recs}), "n_true": len(rows),
+                     "recall": len(matched) / len(rows)}
+            for q in LEVELS:
+                cov = [row[f"lo{q}"] <= row["truth"] <= row[f"hi{q}"] for row in matched]
+                entry[f"coverage{q}"] = float(np.sum(cov) / len(rows))
+                entry[f"width{q}"] = float(np.mean([row[f"hi{q}"] - row[f"lo{q}"] for row in matched])) \
+                    if matched else float("nan")
+            err = [row["median"] - row["truth"] for row in matched]
+            entry["median_error"] = float(np.mean(err)) if err else float("nan")
+            entry["abs_median_error"] = float(np.mean(np.abs(err))) if err else float("nan")
+            f1 = np.array([r["f1"] for r in recs], dtype=float)
+            if np.isfinite(f1).any():
+                entry["f1_mean"] = float(np.nanmean(f1))
+                entry["f1_worst_decile"] = float(np.nanquantile(f1, 0.1))
+                entry["f1_min"] = float(np.nanmin(f1))
+            out[(m, cond)] = entry
+    return out
+
+
+# -- simulation-based calibration --------------------------------------------------------------------------------------
+def _first_change(path: np.ndarray) -> int:
+    j = np.flatnonzero(path[1:] != path[:-1])
+    return int(j[0]) + 1 if len(j) else len(path)
+
+
+def _memory_demos(x: np.ndarray):
+    from tscdl_bayes.data.demo import DemoSet, Demonstration
+
+    cols = [f"x{j}" for j in range(x.shape[1])]
+    return DemoSet([Demonstration(id="sim", kinematics=x, columns=cols)])
+
+
+def sbc_dpgmm(rep: int, n_rows: int, n_draws: int) -> float:
+    """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'."""
+    import torch
+
+    from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([12, rep])
+    m = BayesDPGMM(window=1, basis="raw", truncation=5, restarts=1, num_steps=300, random_state=rep)
+    d = 2
+    K, a = m.truncation, m.alpha
+    beta = rng.beta(1.0, a, size=K - 1)
+    w = np.append(beta, 1.0) * np.concatenate([[1.0], np.cumprod(1 - beta)])
+    level = np.full(d, m.noise_scale)
+    mu = rng.normal(0.0, m.mean_scale, size=(K, d))
+    sig = np.exp(rng.normal(np.log(level), m.noise_sd, size=(K, d)))
+    W = rng.normal(0.0, m.factor_scale, size=(K, d, m.rank))
+    z = rng.choice(K, size=n_rows, p=w / w.sum())
+    x = np.stack([rng.multivariate_normal(mu[k], W[k] @ W[k].T + np.diag(sig[k] ** 2)) for k in z])
+    space = build_states(_memory_demos(x), "K", standardize=False)
+    torch.manual_seed(rep)
+    m.fit(space)
+    post = m.posterior(space, n_draws, seed=rep)
+    sims = np.array([_first_change(p) for p in post.paths[0]])
+    true = _first_change(z)
+    return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
+
+
+def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
+    """One SBC replicate of the AR-HMM: data from its own prior (sticky HDP-HMM, slow linear dynamics)."""
+    from tscdl_bayes.changepoints.slds import SLDS
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([13, rep])
+    K, d = 4, 2
+    m = SLDS(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+    v = rng.beta(1.0, m.gamma, size=K - 1)
+    beta = np.append(v, 1.0) * np.concatenate([[1.0], np.cumprod(1 - v)])
+    base = np.maximum(m.alpha * beta, 1e-4)
+    pi0 = rng.dirichlet(base)
+    P = np.stack([rng.dirichlet(base + m.kappa * np.eye(K)[k]) for k in range(K)])
+    A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
+    b = rng.normal(0.0, m.b_scale, size=(K, d))
+    sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
+    z = np.zeros(n_frames - 1, dtype=int)
+    z[0] = rng.choice(K, p=pi0 @ P)
+    for t in range(1, n_frames - 1):
+        z[t] = rng.choice(K, p=P[z[t - 1]])
+    x = np.zeros((n_frames, d))
+    x[0] = rng.normal(0.0, 1.0, size=d)
+    for t in range(n_frames - 1):
+        k = z[t]
+        x[t + 1] = A[k] @ x[t] + b[k] + rng.normal(0.0, np.sqrt(sd[k] ** 2 + m.noise_floor ** 2))
+    space = build_states(_memory_demos(x), "K", standardize=False)
+    m.fit(space)
+    post = m.posterior(space, n_draws, seed=rep)
+    sims = np.array([_first_change(p) for p in post.paths[0]])
+    true = _first_change(z)
+    return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
+
+
+def rank_test(ranks: np.ndarray, bins: int = 5) -> tuple[np.ndarray, float]:
+    """Rank histogram (``bins`` equal bins of the normalised rank) and the chi-square p-value of uniformity."""
+    from scipy.stats import chisquare
+
+    counts = np.histogram(np.clip(ranks, 0, 1 - 1e-12), bins=bins, range=(0.0, 1.0))[0]
+    return counts, float(chisquare(counts).pvalue)
+
+
+# -- driver --------------------------------------------------------------------------------------------------------
+def _load(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _append(path: Path, rec: dict) -> None:
+    with path.open("a") as fh:
+        fh.write(json.dumps(rec) + "\n")
+
+
+def plot(summary, models, sbc: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = 1 + len(sbc)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4))
+    axes = np.atleast_1d(axes)
+    ax = axes[0]
+    ax.plot([0.4, 1], [0.4, 1], color="grey", lw=0.8, ls="--", label="nominal")
+    for m in models:
+        e = summary.get((m, "pooled"))
+        if e:
+            ax.plot(LEVELS, [e[f"coverage{q}"] for q in LEVELS], marker="o", label=m)
+    ax.set_xlabel("nominal coverage")
+    ax.set_ylabel("empirical coverage (held-out seeds)")
+    ax.set_title("transition-time intervals, 4 conditions pooled")
+    ax.legend(fontsize=8)
+    for ax, (m, (counts, p)) in zip(axes[1:], sbc.items()):
+        ax.bar(np.arange(len(counts)), counts, color="tab:blue")
+        ax.axhline(np.mean(counts), color="grey", ls="--", lw=0.8)
+        ax.set_title(f"SBC {m}: first transition, p = {p:.3f}")
+        ax.set_xlabel("rank bin")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--models", nargs="+", default=["bayes-dpgmm", "slds"])
+    ap.add_argument("--seeds", type=int, default=20, help="how many of HELD_OUT_SEEDS (at least 20 for the README)")
+    ap.add_argument("--conditions", nargs="+", default=None)
+    ap.add_argument("--demos", type=int, default=6)
+    ap.add_argument("--no-jackknife", action="store_true")
+    ap.add_argument("--jackknife-seeds", type=int, default=5,
+                    help="run the jackknife (N more point fits per task) on the first this many seeds only")
+    ap.add_argument("--skip-coverage", action="store_true", help="only the SBC (and the summary of finished fits)")
+    ap.add_argument("--sbc", type=int, default=30, help="SBC replicates per model (0: skip)")
+    ap.add_argument("--sbc-draws", type=int, default=99)
+    ap.add_argument("--out", type=Path, default=Path("calibration-out"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--tuning", action="store_true",
+                    help="score the tuning seeds instead (for choosing defaults; never reported)")
+    args = ap.parse_args(argv)
+    from tqdm.auto import tqdm
+
+    from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, set_threads
+
+    _limits = set_threads(args.threads)  # noqa: F841
+    warnings.simplefilter("ignore")
+    seeds = list((TUNING_SEEDS if args.tuning else HELD_OUT_SEEDS)[: args.seeds])
+    if not args.tuning and set(seeds) & set(TUNING_SEEDS):
+        raise SystemExit("a tuning seed is in the reported set")
+    conditions = args.conditions or list(SYNTHETIC_CONDITIONS)
+    args.out.mkdir(parents=True, exist_ok=True)
+    # one log per set of conditions, so several processes can share --out; every log is read back
+    log = args.out / f"fits-{'-'.join(conditions)}.jsonl"
+    records = [r for f in sorted(args.out.glob("fits*.jsonl")) for r in _load(f)]
+    done = {(r["model"], r["condition"], r["seed"]) for r in records}
+    models = list(args.models) + ([] if args.no_jackknife else ["jackknife"])
+    jk_seeds = set(seeds[: args.jackknife_seeds])
+    jobs = [(m, c, s) for s in seeds for c in conditions for m in models
+            if (m, c, s) not in done and (m != "jackknife" or s in jk_seeds)]
+    for m, c, s in tqdm([] if args.skip_coverage else jobs, desc="coverage fits"):
+        try:
+            rec = run_fit(m, c, s, args.demos)
+        except Exception as exc:  # one failed fit is reported, not a lost sweep
+            print(f"{m} {c} seed {s}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            continue
+        _append(log, rec)
+        records.append(rec)
+    records = [r for r in records if r["seed"] in seeds and r["condition"] in conditions]
+    summary = summarise(records, models, conditions, jk_seeds)
+
+    sbc_log = args.out / "sbc.jsonl"
+    sbc_recs = _load(sbc_log)
+    sbc = {}
+    for m, fn, size in (("bayes-dpgmm", sbc_dpgmm, 40), ("slds", sbc_slds, 60)):
+        if m not in args.models or args.sbc <= 0:
+            continue
+        have = {r["rep"] for r in sbc_recs if r["model"] == m}
+        for rep in tqdm([r for r in range(args.sbc) if r not in have], desc=f"SBC {m}"):
+            rec = {"model": m, "rep": rep, "rank": float(fn(rep, size, args.sbc_draws))}
+            _append(sbc_log, rec)
+            sbc_recs.append(rec)
+        ranks = np.array([r["rank"] for r in sbc_recs if r["model"] == m and r["rep"] < args.sbc])
+        sbc[m] = rank_test(ranks)
+
+    which = "TUNING seeds (not for reporting)" if args.tuning else "held-out seeds"
+    print(f"calibration: synthetic task, {args.demos} demos, {which} {seeds[0]}..{seeds[-1]} "
+          f"({len(seeds)}; tuning seeds {TUNING_SEEDS[0]}..{TUNING_SEEDS[-1]}), tol +-{TOL}")
+    head = (f"{'model':<12} {'condition':<14} {'n':>4} " + " ".join(f"cov{int(100 * q):>2}" for q in LEVELS)
+            + f" {'w90':>5} {'bias':>6} {'|err|':>5} {'F1':>5} {'F1 p10':>6}")
+    print(head)
+    fmt = lambda v, w, p: f"{v:>{w}.{p}f}" if v is not None and np.isfinite(v) else f"{'-':>{w}}"  # noqa: E731
+    for (m, cond), e in summary.items():
+        print(f"{m:<12} {cond:<14} {e['n_true']:>4} " + " ".join(fmt(e[f'coverage{q}'], 5, 2) for q in LEVELS)
+              + f" {fmt(e['width0.9'], 5, 2)} {fmt(e['median_error'], 6, 2)} {fmt(e['abs_median_error'], 5, 2)}"
+              + f" {fmt(e.get('f1_mean'), 5, 2)} {fmt(e.get('f1_worst_decile'), 6, 2)}")
+    for m, (counts, p) in sbc.items():
+        print(f"SBC {m}: {int(counts.sum())} replicates, rank histogram {counts.tolist()}, chi-square p = {p:.3f}")
+    (args.out / "summary.json").write_text(json.dumps(
+        {"coverage": {f"{m}|{c}": e for (m, c), e in summary.items()},
+         "sbc": {m: {"counts": c.tolist(), "p": p} for m, (c, p) in sbc.items()}}, indent=1))
+    plot(summary, models, sbc, args.out / "calibration.png")
+    print(f"wrote {args.out / 'calibration.png'} and {args.out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
