@@ -259,10 +259,10 @@ def plot(summary, models, sbc: dict, path: Path) -> None:
     axes = np.atleast_1d(axes)
     ax = axes[0]
     ax.plot([0.4, 1], [0.4, 1], color="grey", lw=0.8, ls="--", label="nominal")
-    for m in models:
+    for (m, style) in zip(models, ("o-", "s--", "^:", "d-.")):
         e = summary.get((m, "pooled"))
         if e:
-            ax.plot(LEVELS, [e[f"coverage{q}"] for q in LEVELS], marker="o", label=m)
+            ax.plot(LEVELS, [e[f"coverage{q}"] for q in LEVELS], style, label=m, alpha=0.85)
     ax.set_xlabel("nominal coverage")
     ax.set_ylabel("empirical coverage (held-out seeds)")
     ax.set_title("transition-time intervals, 4 conditions pooled")
@@ -287,6 +287,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jackknife-seeds", type=int, default=5,
                     help="run the jackknife (N more point fits per task) on the first this many seeds only")
     ap.add_argument("--skip-coverage", action="store_true", help="only the SBC (and the summary of finished fits)")
+    ap.add_argument("--reverse", action="store_true",
+                    help="last seed first (a second process on the same --out then meets the first in the middle)")
     ap.add_argument("--sbc", type=int, default=30, help="SBC replicates per model (0: skip)")
     ap.add_argument("--sbc-draws", type=int, default=99)
     ap.add_argument("--out", type=Path, default=Path("calibration-out"))
@@ -311,7 +313,7 @@ def main(argv=None) -> int:
     done = {(r["model"], r["condition"], r["seed"]) for r in records}
     models = list(args.models) + ([] if args.no_jackknife else ["jackknife"])
     jk_seeds = set(seeds[: args.jackknife_seeds])
-    jobs = [(m, c, s) for s in seeds for c in conditions for m in models
+    jobs = [(m, c, s) for s in (seeds[::-1] if args.reverse else seeds) for c in conditions for m in models
             if (m, c, s) not in done and (m != "jackknife" or s in jk_seeds)]
     for m, c, s in tqdm([] if args.skip_coverage else jobs, desc="coverage fits"):
         try:
