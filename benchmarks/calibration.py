@@ -323,7 +323,10 @@ def main(argv=None) -> int:
             continue
         _append(log, rec)
         records.append(rec)
-    records = [r for r in records if r["seed"] in seeds and r["condition"] in conditions]
+    unique = {}
+    for r in records:  # two processes may have fitted the same task; same seed, same result: keep one
+        unique.setdefault((r["model"], r["condition"], r["seed"]), r)
+    records = [r for r in unique.values() if r["seed"] in seeds and r["condition"] in conditions]
     summary = summarise(records, models, conditions, jk_seeds)
 
     sbc_log = args.out / "sbc.jsonl"
