@@ -88,11 +88,11 @@ def test_python_objects_are_checked_before_any_work():
         TSCDL(truncation=0).fit(demos)
     from tscdl_bayes.changepoints.slds import SLDS
 
-    seg = Segmenter(changepoints=SLDS(noise="bogus"), interval_pad=1)
+    seg = Segmenter(changepoints=SLDS(noise="bogus"), min_gap=1)
     with pytest.raises(OptionError, match=r"key 'changepoints.noise' is 'bogus'"):
         seg.fit(demos)
-    with pytest.raises(OptionError, match=r"key 'interval_pad' is -5"):
-        Segmenter(changepoints=SLDS(), interval_pad=-5).fit(demos)
+    with pytest.raises(OptionError, match=r"key 'min_gap' is -5"):
+        Segmenter(changepoints=SLDS(), min_gap=-5).fit(demos)
     assert isinstance(SLDS(), Parameterised)
 
 
@@ -102,7 +102,7 @@ def test_python_objects_are_checked_before_any_work():
     ("slds", "changepoints.inference=hmc", "key 'changepoints.inference' is 'hmc'; use one of svi, nuts"),
     ("bayes-dpgmm", "posterior.event_method=foo", "key 'posterior.event_method' is 'foo'; use one of kmeans, dpgmm"),
     ("tscdl-point", "changepoints.truncation=0", "key 'changepoints.truncation' is 0; use an integer >= 1"),
-    ("bayes-dpgmm", "posterior.interval_pad=-5", "key 'posterior.interval_pad' is -5; use an integer >= 0"),
+    ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # gone: issue 12
 ])
 def test_cli_bad_settings_exit_2_with_one_line(model, setting, needle, tmp_path, capsys):
     from tscdl_bayes.cli import main

@@ -111,8 +111,6 @@ class Segmenter(Parameterised):
     event_method : how draws' times are grouped into events ("kmeans" or "dpgmm")
     min_gap : change points of one draw closer than this many frames are one transition (the last of them);
         0 keeps the paper's raw rule (see transitions/candidates.py)
-    interval_pad : frames added on each side of a transition's credible interval for the window's resolution
-        (see transitions/stage.py); 0 for models that see single steps
     fit_draws : the transition-state mixture is fitted on the candidates of this many evenly spaced draws (0: all)
     jackknife : also run the leave-one-out jackknife (Section IV-B)
     jackknife_method, alpha4 : temporal clustering of the jackknife's transitions (paper: DP-GMM, alpha4)
@@ -126,7 +124,7 @@ class Segmenter(Parameterised):
         "standardize": Bool(), "rho": Float(ge=0, lt=1), "pruning_level": Choice("inner", "outer"),
         "weights": Choice("auto", "equal", "skill", "duration"), "n_draws": Int(lo=1), "interval": Float(gt=0, lt=1),
         "min_p": Float(ge=0, le=1), "event_method": Choice("kmeans", "dpgmm"), "min_gap": Int(lo=0),
-        "interval_pad": Int(lo=0), "fit_draws": Int(lo=0), "jackknife": Bool(),
+        "fit_draws": Int(lo=0), "jackknife": Bool(),
         "jackknife_method": Choice("dpgmm", "kmeans"), "alpha4": Float(gt=0), "random_state": Optional(Int(lo=0)),
         "name": Optional(Str()), "progress": Optional(Bool()),
     }
@@ -146,7 +144,6 @@ class Segmenter(Parameterised):
         min_p: float = 0.05,
         event_method: str = "kmeans",
         min_gap: int = 0,
-        interval_pad: int = 0,
         fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
@@ -167,7 +164,6 @@ class Segmenter(Parameterised):
         self.min_p = min_p
         self.event_method = event_method
         self.min_gap = min_gap
-        self.interval_pad = interval_pad
         self.fit_draws = fit_draws
         self.jackknife = jackknife
         self.jackknife_method = jackknife_method
@@ -188,7 +184,7 @@ class Segmenter(Parameterised):
     def _stage_settings(self) -> StageSettings:
         return StageSettings(
             rho=self.rho, level=self.pruning_level, interval=self.interval, min_p=self.min_p,
-            event_method=self.event_method, min_gap=self.min_gap, interval_pad=self.interval_pad,
+            event_method=self.event_method, min_gap=self.min_gap,
             fit_draws=self.fit_draws,
         )
 
@@ -473,7 +469,6 @@ class BayesianTSC(Segmenter):
         min_p: float = 0.05,
         event_method: str = "kmeans",
         min_gap: int = 3,
-        interval_pad: int = 1,
         fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
@@ -493,7 +488,7 @@ class BayesianTSC(Segmenter):
                 order="kinematic-first", alpha1=1.0, alpha2=1.0, num_steps=600),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
             n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
             alpha4=alpha4, random_state=random_state, name=name, progress=progress,
         )
 
@@ -519,7 +514,6 @@ class ARHMMTSC(Segmenter):
         min_p: float = 0.05,
         event_method: str = "kmeans",
         min_gap: int = 3,
-        interval_pad: int = 0,
         fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
@@ -537,7 +531,7 @@ class ARHMMTSC(Segmenter):
             clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
             n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
             alpha4=alpha4, random_state=random_state, name=name, progress=progress,
         )
 
@@ -562,7 +556,6 @@ class SLDSTSC(Segmenter):
         min_p: float = 0.05,
         event_method: str = "kmeans",
         min_gap: int = 3,
-        interval_pad: int = 1,
         fit_draws: int = 25,
         jackknife: bool = False,
         jackknife_method: str = "dpgmm",
@@ -580,6 +573,6 @@ class SLDSTSC(Segmenter):
             clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
             n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            interval_pad=interval_pad, fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
+            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
             alpha4=alpha4, random_state=random_state, name=name, progress=progress,
         )

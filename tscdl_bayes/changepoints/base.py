@@ -41,6 +41,10 @@ class RegimePosterior:
     transition_states : list of (T_i, q) float arrays or None
         What the transition-state stage clusters at a change after frame t, when the model describes a transition
         by more than the state x(t) (e.g. the activity statistics before and after it); None: x(t), the paper's.
+    straddle : tuple of int
+        The frame offsets u such that a change point at frame c is consistent with a change of the underlying
+        process at frame c + u: (0,) for a model of single frames; a model that sees the data through windows of
+        offsets o_min..o_max cannot tell c + o_min + 1, ..., c + o_max apart (``transitions.stage``).
     """
 
     frames: list[np.ndarray]
@@ -51,6 +55,7 @@ class RegimePosterior:
     marginals: list[np.ndarray] | None = None
     diagnostics: dict[str, Any] = field(default_factory=dict)
     transition_states: list[np.ndarray] | None = None
+    straddle: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
         n = len(self.frames)
