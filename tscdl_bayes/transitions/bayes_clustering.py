@@ -42,12 +42,12 @@ from pyro.infer import config_enumerate
 from pyro.infer.autoguide import init_to_median, init_to_value
 from pyro.ops.indexing import Vindex
 
-from tscdl_bayes.changepoints.dpgmm import (
+from tscdl_bayes.inference.mixture import (
     COVARIANCES,
     DTYPE,
     ComponentPrior,
-    _fast_float,
     component_log_prob,
+    fast_float,
     init_components,
     initial_sticks,
     kmeans_labels,
@@ -315,7 +315,7 @@ class BayesNestedClusterer(TransitionClusterer):
                                init_to_value(values=values, fallback=init_to_median), self.init_scale)
             # equal weights: assignments enumerated; unequal: summed out in closed form, no discrete site left
             loss = make_elbo(2, enumerated=equal, jit=self.jit)
-            with _fast_float():
+            with fast_float():
                 fit = run_svi(
                     model, guide, *data, loss=loss, num_steps=self.num_steps,
                     lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
@@ -457,7 +457,7 @@ class BayesNestedClusterer(TransitionClusterer):
         integer_ids = np.issubdtype(values.dtype, np.integer) and values.min() >= 0
         ids = values.astype(np.int64) if integer_ids else np.arange(len(values))
         K2 = self.K2_
-        with _fast_float():
+        with fast_float():
             for u, d in enumerate(ids):
                 rows = np.flatnonzero(inv == u)
                 g, gen = self._draw_globals(int(d), seed)
