@@ -11,6 +11,8 @@ from tscdl_bayes.errors import InputError
 __all__ = [
     "add_data_options", "add_thread_option", "add_parallel_options", "set_threads", "load_data", "parse_overrides",
     "add_force_option",
+    "add_run_options",
+    "load_task",
     "SYNTHETIC_CONDITIONS",
 ]
 
@@ -87,3 +89,35 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
 def add_force_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace OUT when it holds another run (it is replaced whole, at the end, never mixed)")
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """What every command that runs models takes after its own options: the built-in synthetic task (when DATA is
+    omitted), --force, the data, thread and parallel options, and --progress."""
+    g = p.add_argument_group("built-in synthetic task (when DATA is omitted)")
+    g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
+                   help="the paper's condition to generate (default noise-free)")
+    g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
+    add_force_option(p)
+    add_data_options(p)
+    add_thread_option(p)
+    add_parallel_options(p)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bars (default: only on a terminal)")
+
+
+def load_task(args: argparse.Namespace, window: int | None = None):
+    """(demos, truth, data_info, task) of DATA, or of the built-in synthetic task (``task``, else None) when DATA is
+    omitted; ``truth`` is the synthetic task's true transitions (None for DATA, whose labels are used)."""
+    if args.data is None:
+        from tscdl_bayes.data.synthetic import synthesize
+
+        if args.synthetic_demos < 3:
+            raise InputError("--synthetic-demos", f"must be at least 3, got {args.synthetic_demos}")
+        task = synthesize(args.synthetic_demos, seed=args.seed, **SYNTHETIC_CONDITIONS[args.synthetic])
+        info = {"source": "built-in synthetic task", "condition": args.synthetic, **task.settings}
+        return task.demos, task.truth, info, task
+    demos = load_data(args, window) if window is not None else load_data(args)
+    info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
+            "standardize_demos": args.standardize_demos}
+    return demos, None, info, None

@@ -6,10 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_parallel_options, add_thread_option, load_data,
-    parse_overrides, set_threads,
-)
+from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
 
 __all__ = ["add_parser", "main"]
 
@@ -47,16 +44,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="frames within which transitions of two models are the same one (default 5)")
     p.add_argument("--set", action="append", metavar="[MODEL:]SECTION.KEY=VALUE", dest="overrides",
                    help="override a preset value (repeatable)")
-    g = p.add_argument_group("built-in synthetic task (when DATA is omitted)")
-    g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
-                   help="the paper's condition to generate (default noise-free)")
-    g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
-    add_data_options(p)
-    add_thread_option(p)
-    add_parallel_options(p)
-    add_force_option(p)
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bars (default: only on a terminal)")
+    add_run_options(p)
     return p
 
 
@@ -83,19 +71,7 @@ def main(args: argparse.Namespace) -> int:
         if args.draws < 1:
             raise InputError("--draws", f"must be at least 1, got {args.draws}")
         overrides["posterior.n_draws"] = args.draws
-    truth = None
-    if args.data is None:
-        from tscdl_bayes.data.synthetic import synthesize
-
-        if args.synthetic_demos < 3:
-            raise InputError("--synthetic-demos", f"must be at least 3, got {args.synthetic_demos}")
-        task = synthesize(args.synthetic_demos, seed=args.seed, **SYNTHETIC_CONDITIONS[args.synthetic])
-        demos, truth = task.demos, task.truth
-        data_info = {"source": "built-in synthetic task", "condition": args.synthetic, **task.settings}
-    else:
-        demos = load_data(args)
-        data_info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
-                     "standardize_demos": args.standardize_demos}
+    demos, truth, data_info, task = load_task(args)
     started = time.perf_counter()
     if args.out.is_dir() and args.force:
         shutil.rmtree(args.out)

@@ -6,10 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import (
-    SYNTHETIC_CONDITIONS, add_data_options, add_force_option, add_parallel_options, add_thread_option, load_data,
-    parse_overrides, set_threads,
-)
+from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
 
 __all__ = ["add_parser", "main"]
 
@@ -49,16 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="posterior draws of the regime paths (Bayesian models; default: the preset's)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", dest="overrides",
                    help="override a preset value, e.g. --set pruning.rho=0.6 (repeatable)")
-    g = p.add_argument_group("built-in synthetic task (when DATA is omitted)")
-    g.add_argument("--synthetic", choices=tuple(SYNTHETIC_CONDITIONS), default="noise-free",
-                   help="the paper's condition to generate (default noise-free)")
-    g.add_argument("--synthetic-demos", type=int, default=6, metavar="N", help="demonstrations to generate (default 6)")
-    add_force_option(p)
-    add_data_options(p)
-    add_thread_option(p)
-    add_parallel_options(p)
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bars (default: only on a terminal)")
+    add_run_options(p)
     return p
 
 
@@ -82,19 +70,7 @@ def main(args: argparse.Namespace) -> int:
     if overrides:
         preset = preset.with_overrides(overrides)
     window = int(preset.changepoint_params.get("window", 3))
-    truth = None
-    if args.data is None:
-        from tscdl_bayes.data.synthetic import synthesize
-
-        if args.synthetic_demos < 3:
-            raise InputError("--synthetic-demos", f"must be at least 3, got {args.synthetic_demos}")
-        task = synthesize(args.synthetic_demos, seed=args.seed, **SYNTHETIC_CONDITIONS[args.synthetic])
-        demos, truth = task.demos, task.truth
-        data_info = {"source": "built-in synthetic task", "condition": args.synthetic, **task.settings}
-    else:
-        demos = load_data(args, window)
-        data_info = {"source": str(args.data), "format": demos.format, "resample": args.resample,
-                     "standardize_demos": args.standardize_demos}
+    demos, truth, data_info, task = load_task(args, window)
     segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
     if "Z" in segmenter.modality and args.data is not None:  # z(t) from the videos, with the preset's [features]
         from tscdl_bayes.features.pipeline import features_for_run
