@@ -195,10 +195,8 @@ def test_marginals_match_brute_force(noise):
     space = build_states(demos, "K", standardize=False)
     seed = 3
     post = m.posterior(space, n_draws=1, seed=seed)
-    # the same draw of the globals that posterior() used (its seed stream: one integer, then the draws)
-    rng = np.random.default_rng(seed)
-    rng.integers(2**62)
-    g = m._draw_globals(1, rng)
+    # the same draw of the globals that posterior() used (its seed stream: the draws first, as global_draws)
+    g = m._draw_globals(1, np.random.default_rng(seed))
     mean = m._mean_globals()
     steps = Steps.of(space)
     for i, x in enumerate(space.states):
