@@ -52,6 +52,7 @@ from pyro.infer.autoguide.initialization import init_to_value
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.changepoints.arhmm_init import RegimeInit, initial_regimes
+from tscdl_bayes.inference.families import FAMILIES, family_draws, family_mean, family_start
 from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
 from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
@@ -59,7 +60,7 @@ from tscdl_bayes.errors import OptionError
 from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import StateSpace, stack_windows
 
-__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits"]
+__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits", "ARPosterior", "regime_posterior", "FAMILIES"]
 
 _TINY = 1e-30
 
@@ -92,6 +93,47 @@ def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3) -
         return dist.Normal(loc, var.sqrt()).to_event(1)
     W = W.reshape(lead + pad + W.shape[-3:])
     return dist.LowRankMultivariateNormal(loc, W, var)
+
+
+class ARPosterior(NamedTuple):
+    """What :func:`regime_posterior` returns: smoothed (D, Tm, K) and stay (D, Tm-1) averaged over the draws, paths
+    (S, D, Tm) one FFBS path per draw, log_likelihood (D,) averaged over the draws, viterbi (D, Tm) under ``mean``."""
+
+    smoothed: torch.Tensor
+    stay: torch.Tensor
+    paths: torch.Tensor
+    log_likelihood: torch.Tensor
+    viterbi: torch.Tensor
+
+
+def regime_posterior(draws: dict, mean: dict, steps: "Steps", loglik, generator: torch.Generator,
+                     chunk: int | None = None) -> ARPosterior:
+    """The regime posterior of padded steps under S draws of the globals, as a pure function (dynamax style).
+
+    ``loglik(globals, steps) -> (s, D, Tm, K)`` gives the emission table. For each draw: exact forward-backward
+    (marginals p(z_t | x), p(z_t, z_{t+1} | x)) and one forward-filtering backward-sampling path; the Viterbi path
+    is taken under the point summary ``mean`` (leading draw axis of 1).
+    """
+    S = next(v for v in draws.values() if v is not None).shape[0]
+    D, Tm, d = steps.x_prev.shape
+    K = draws["P"].shape[-1]
+    chunk = chunk or max(1, int(1e7 // max(1, D * Tm * K * max(d, K))))  # draws per pass, bounding memory
+    smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
+    stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)
+    paths, log_lik = [], torch.zeros(D, dtype=torch.float64)
+    for lo in range(0, S, chunk):
+        g = {k: (None if v is None else v[lo : lo + chunk]) for k, v in draws.items()}
+        ll = loglik(g, steps)
+        init = first_step_logits(g["pi0"], g["P"])[:, None, :]  # (s, 1, K)
+        trans = _safe_log(g["P"])[:, None, None]  # (s, 1, 1, K, K)
+        post = hmm_smoother(init, trans, ll, steps.mask)
+        smoothed += post.smoothed.sum(0)
+        stay += torch.diagonal(post.pairwise, dim1=-2, dim2=-1).sum(-1).sum(0)
+        log_lik += post.log_marginal.sum(0)
+        paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=generator).paths[0])
+    ll_mean = loglik(mean, steps)[0]
+    best = hmm_viterbi(first_step_logits(mean["pi0"], mean["P"])[0], _safe_log(mean["P"][0]), ll_mean, steps.mask)
+    return ARPosterior(smoothed / S, stay / S, torch.cat(paths, dim=0), log_lik / S, best.path)
 
 
 class Steps(NamedTuple):
@@ -248,6 +290,20 @@ class ARHMM(ChangepointModel):
         obs = slds_emission(x_prev, A, b, sd, W, self.noise_floor).mask(mask.unsqueeze(-1))
         with pyro.plate("demos", D):
             pyro.sample("x", dist.DiscreteHMM(_safe_log(pi0), _safe_log(P), obs), obs=x_next)
+
+    def _guide_sites(self) -> list[tuple[str, str, tuple[str, ...]]]:
+        """(site, family, its variational parameters) of the mean-field guide, in a fixed order: the one
+        description of the guide that the draws, the posterior means and the NUTS start read (:data:`FAMILIES`)."""
+        sites = [("v", "beta", ("v_c1", "v_c0")), ("pi0", "dirichlet", ("pi0_conc",)), ("P", "dirichlet", ("P_conc",)),
+                 ("A", "normal", ("A_loc", "A_scale")), ("b", "normal", ("b_loc", "b_scale")),
+                 ("sd", "lognormal", ("sd_loc", "sd_scale"))]
+        if self._rank:
+            sites.append(("W", "normal", ("W_loc", "W_scale")))
+        return sites
+
+    def _optional_sites(self) -> tuple[str, ...]:
+        """Sites that are None when the model has no such part (low-rank factors)."""
+        return ("W",)
 
     def _guide(self, x_prev, x_next, mask):
         K = self.n_regimes
@@ -425,16 +481,8 @@ class ARHMM(ChangepointModel):
         seed_everything(seed)
         init = self._initial(space, seed)
         g = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in self._guide_init(init).items()}
-        values = {
-            "v": g["v_c1"] / (g["v_c1"] + g["v_c0"]),
-            "pi0": g["pi0_conc"] / g["pi0_conc"].sum(),
-            "P": g["P_conc"] / g["P_conc"].sum(-1, keepdim=True),
-            "A": g["A_loc"],
-            "b": g["b_loc"],
-            "sd": g["sd_loc"].exp(),
-        }
-        if self._rank:
-            values["W"] = g["W_loc"]
+        values = {site: family_start(family, tuple(g[n] for n in names))
+                  for site, family, names in self._guide_sites() if all(n in g for n in names)}
         kernel = NUTS(
             self._model,
             init_strategy=init_to_value(values=values),
@@ -479,54 +527,30 @@ class ARHMM(ChangepointModel):
             total = next(iter(self.samples_.values())).shape[0]
             idx = rng.choice(total, size=S, replace=S > total)
             idx = torch.as_tensor(np.sort(idx))
-            out = {k: v[idx] for k, v in self.samples_.items() if k in ("v", "pi0", "P", "A", "b", "sd", "W")}
-            out.setdefault("W", None)
+            keys = {site for site, _, _ in self._guide_sites()} | set(self._optional_sites())
+            out = {k: v[idx] for k, v in self.samples_.items() if k in keys}
+            for site in self._optional_sites():
+                out.setdefault(site, None)
             return out
         p = {k: v.numpy() for k, v in self.params_.items()}
-
-        def normal(loc, scale):
-            return torch.as_tensor(loc + scale * rng.standard_normal((S,) + loc.shape))
-
-        def dirichlet(conc):
-            gam = rng.gamma(np.broadcast_to(conc, (S,) + conc.shape))
-            gam = np.maximum(gam, 1e-300)
-            return torch.as_tensor(gam / gam.sum(-1, keepdims=True))
-
-        def beta(c1, c0):
-            a = rng.gamma(np.broadcast_to(c1, (S,) + c1.shape))
-            b = rng.gamma(np.broadcast_to(c0, (S,) + c0.shape))
-            return torch.as_tensor(a / np.maximum(a + b, 1e-300))
-
-        out = {
-            "v": beta(p["v_c1"], p["v_c0"]),
-            "pi0": dirichlet(p["pi0_conc"]),
-            "P": dirichlet(p["P_conc"]),
-            "A": normal(p["A_loc"], p["A_scale"]),
-            "b": normal(p["b_loc"], p["b_scale"]),
-            "sd": normal(p["sd_loc"], p["sd_scale"]).exp(),
-            "W": normal(p["W_loc"], p["W_scale"]) if "W_loc" in p else None,
-        }
+        out = {site: (family_draws(family, tuple(p[n] for n in names), S, rng) if all(n in p for n in names) else None)
+               for site, family, names in self._guide_sites()}
+        for site in self._optional_sites():
+            out.setdefault(site, None)
         return out
 
     def _mean_globals(self) -> dict[str, torch.Tensor] | None:
         """Posterior means of the globals, each with a leading draw axis of 1."""
         if getattr(self, "samples_", None) is not None:
-            return {k: v.mean(0, keepdim=True) for k, v in self.samples_.items()} | (
-                {} if "W" in self.samples_ else {"W": None}
-            )
+            out = {k: v.mean(0, keepdim=True) for k, v in self.samples_.items()}
+            return out | {site: None for site in self._optional_sites() if site not in out}
         if getattr(self, "params_", None) is None:
             return None
         p = self.params_
-        c1, c0 = p["v_c1"], p["v_c0"]
-        out = {
-            "v": c1 / (c1 + c0),
-            "pi0": p["pi0_conc"] / p["pi0_conc"].sum(),
-            "P": p["P_conc"] / p["P_conc"].sum(-1, keepdim=True),
-            "A": p["A_loc"],
-            "b": p["b_loc"],
-            "sd": (p["sd_loc"] + 0.5 * p["sd_scale"] ** 2).exp(),
-            "W": p.get("W_loc"),
-        }
+        out = {site: family_mean(family, tuple(p[n] for n in names))
+               for site, family, names in self._guide_sites() if all(n in p for n in names)}
+        for site in self._optional_sites():
+            out.setdefault(site, None)
         return {k: (None if v is None else v.unsqueeze(0)) for k, v in out.items()}
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
@@ -577,34 +601,16 @@ class ARHMM(ChangepointModel):
         draws = self._draw_globals(S, rng)  # first, as in global_draws: draw s of the export is the one behind path s
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         steps = Steps.of(space, torch.float64)
-        D, Tm, d = steps.x_prev.shape
         K = self.n_regimes
-        chunk = max(1, int(1e7 // max(1, D * Tm * K * max(d, K))))  # draws per pass, bounding memory
-        smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
-        stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)
-        paths, loglik = [], torch.zeros(D, dtype=torch.float64)
-        for lo in range(0, S, chunk):
-            g = {k: (None if v is None else v[lo : lo + chunk]) for k, v in draws.items()}
-            ll = self._loglik(g, steps)
-            init = first_step_logits(g["pi0"], g["P"])[:, None, :]  # (s, 1, K)
-            trans = _safe_log(g["P"])[:, None, None]  # (s, 1, 1, K, K)
-            post = hmm_smoother(init, trans, ll, steps.mask)
-            smoothed += post.smoothed.sum(0)
-            stay += torch.diagonal(post.pairwise, dim1=-2, dim2=-1).sum(-1).sum(0)
-            loglik += post.log_marginal.sum(0)
-            paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0])
-        smoothed /= S
-        stay /= S
-        paths_t = torch.cat(paths, dim=0)  # (S, D, Tm)
-        mean = self._mean_globals()
-        ll_mean = self._loglik(mean, steps)[0]
-        best = hmm_viterbi(first_step_logits(mean["pi0"], mean["P"])[0], _safe_log(mean["P"][0]), ll_mean, steps.mask)
+        post = regime_posterior(draws, self._mean_globals(), steps, self._loglik, gen)
+        smoothed, stay, paths_t, best = post.smoothed, post.stay, post.paths, post.viterbi
+        loglik = post.log_likelihood * S  # summed over draws, as the diagnostics below divide by S
         frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
         for i, n in enumerate(steps.lengths):
             frames.append(np.arange(1, n + 1))
             out_paths.append(paths_t[:, i, :n].numpy())
             p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
-            map_path.append(best.path[i, :n].numpy())
+            map_path.append(best[i, :n].numpy())
             marginals.append(smoothed[i, :n].numpy())
         diagnostics = {
             "model": self.name,

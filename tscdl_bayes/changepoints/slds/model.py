@@ -303,38 +303,14 @@ class SLDS(ARHMM):
         return out
 
     # -- the globals ------------------------------------------------------------------------------------------------
-    def _draw_globals(self, n_draws: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        self._check_fitted()
-        if self.samples_ is not None:
-            S = int(n_draws)
-            total = next(iter(self.samples_.values())).shape[0]
-            idx = torch.as_tensor(np.sort(rng.choice(total, size=S, replace=S > total)))
-            keys = ("v", "pi0", "P", "A", "b", "sd", "W", "r_sd", "C", "d")
-            out = {k: v[idx] for k, v in self.samples_.items() if k in keys}
-            for k in ("W", "C", "d"):
-                out.setdefault(k, None)
-            return out
-        out = super()._draw_globals(n_draws, rng)
-        p = self.params_
-        loc, scale = p["r_loc"].numpy(), p["r_scale"].numpy()
-        out["r_sd"] = torch.as_tensor(np.exp(loc + scale * rng.standard_normal((int(n_draws),) + loc.shape)))
-        for k in ("C", "d"):
-            if f"{k}_loc" in p:
-                loc, scale = p[f"{k}_loc"].numpy(), p[f"{k}_scale"].numpy()
-                out[k] = torch.as_tensor(loc + scale * rng.standard_normal((int(n_draws),) + loc.shape))
-            else:
-                out[k] = None
-        return out
+    def _guide_sites(self):
+        """The AR-HMM's guide sites, then the sensor-noise sd r (log-normal) and, with ``latent_dim``, the emission C
+        and offset d (normal): draws, means and the NUTS start all read this one table."""
+        return super()._guide_sites() + [("r_sd", "lognormal", ("r_loc", "r_scale")), ("C", "normal", ("C_loc", "C_scale")),
+                                         ("d", "normal", ("d_loc", "d_scale"))]
 
-    def _mean_globals(self):
-        out = super()._mean_globals()
-        if out is None or "r_sd" in out:
-            return out
-        p = self.params_
-        out["r_sd"] = (p["r_loc"] + 0.5 * p["r_scale"] ** 2).exp().unsqueeze(0)
-        for k in ("C", "d"):
-            out[k] = p[f"{k}_loc"].unsqueeze(0) if f"{k}_loc" in p else None
-        return out
+    def _optional_sites(self):
+        return ("W", "C", "d")
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """The AR-HMM's globals (``noise_sd`` is the process noise of the latent state) plus ``obs_noise_sd``
