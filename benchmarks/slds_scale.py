@@ -3,7 +3,7 @@
 For each configuration it simulates a 3-regime rotational switched linear system (``data/synthetic_slds.py``) with
 about 161 frames per demo and times, from each model's own initialisation, a fixed number of SVI steps of
 
-* the AR-HMM (``changepoints/arhmm.py``): DiscreteHMM's parallel scan over the regimes, O(frames K^2 + frames K d^2);
+* the AR-HMM (``changepoints/arhmm/``): DiscreteHMM's parallel scan over the regimes, O(frames K^2 + frames K d^2);
 * the latent-state SLDS (``changepoints/slds/``): the IMM switching Kalman filter on time blocks (10 counted frames,
   4 of burn-in): a Python loop of 14 steps whatever the length, each over every block at once, O(frames K d^3).
 

@@ -369,7 +369,8 @@ class _FitUnpickler(pickle.Unpickler):
     """
 
     _MOVED = {"tscdl_bayes.changepoints.slds": "tscdl_bayes.changepoints.arhmm",
-              "tscdl_bayes.changepoints.slds_init": "tscdl_bayes.changepoints.arhmm_init"}
+              "tscdl_bayes.changepoints.slds_init": "tscdl_bayes.changepoints.arhmm.init",
+              "tscdl_bayes.changepoints.arhmm_init": "tscdl_bayes.changepoints.arhmm.init"}
     _RENAMED = {("tscdl_bayes.changepoints.arhmm", "SLDS"): "ARHMM"}
 
     def find_class(self, module: str, name: str):

@@ -115,7 +115,7 @@ class RegimePosterior:
 
 
 class ChangepointModel(Parameterised):
-    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``arhmm.py``, ``slds/``,
+    """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``arhmm/``, ``slds/``,
     ``segments.py``, ``activity.py``).
 
     Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in

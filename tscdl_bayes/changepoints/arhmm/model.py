@@ -22,7 +22,7 @@ The chain is marginalised by ``pyro.distributions.DiscreteHMM`` (time-varying em
 (demo, T-1, K); demos of different lengths are padded and the padded steps masked out of the emissions, which leaves
 the marginal likelihood unchanged). The globals are fitted by SVI with a mean-field guide (TraceMeanField_ELBO:
 analytic KL terms), started from k-means + per-cluster least squares + sticky hard EM + evidence merges
-(:mod:`tscdl_bayes.changepoints.arhmm_init`), with restarts and a decaying learning rate
+(:mod:`tscdl_bayes.changepoints.arhmm.init`), with restarts and a decaying learning rate
 (:mod:`tscdl_bayes.inference.svi`); the guide's Gaussian locations are learned in whitened units around that start
 (one Adam step moves each by about ``lr`` posterior sds, whatever the data size or dimension). Or, for small problems,
 by NUTS (``inference="nuts"``), started at the same point, to validate the SVI posterior.
@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import NamedTuple
 
 import numpy as np
 import pyro
@@ -50,113 +49,18 @@ import torch
 from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
 from pyro.infer.autoguide.initialization import init_to_value
 
+from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, slds_emission
+from tscdl_bayes.changepoints.arhmm.init import RegimeInit, initial_regimes
+from tscdl_bayes.changepoints.arhmm.posterior import regime_posterior
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.changepoints.arhmm_init import RegimeInit, initial_regimes
-from tscdl_bayes.inference.families import FAMILIES, family_draws, family_mean, family_start
-from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
+from tscdl_bayes.errors import OptionError
+from tscdl_bayes.inference.families import family_draws, family_mean, family_start
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
 from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
-from tscdl_bayes.errors import OptionError
 from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import StateSpace, stack_windows
 
-__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits", "ARPosterior", "regime_posterior", "FAMILIES"]
-
-_TINY = 1e-30
-
-
-def _safe_log(p: torch.Tensor) -> torch.Tensor:
-    return p.clamp_min(_TINY).log()
-
-
-def first_step_logits(pi0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
-    """log p(z_0) = log(pi0 P): (..., K), (..., K, K) -> (..., K) (DiscreteHMM's initial state is one step earlier)."""
-    return torch.logsumexp(_safe_log(pi0).unsqueeze(-1) + _safe_log(P), dim=-2)
-
-
-def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3) -> dist.TorchDistribution:
-    """The per-step, per-regime law of x(t+1) given x(t).
-
-    x_prev : (D, T, d) states x(t); A : (..., K, d, d); b, sd : (..., K, d); W : (..., K, d, r) or None.
-    Returns a distribution of batch shape (..., D, T, K) and event shape (d,): N(A_k x(t) + b_k, Q_k),
-    Q_k = diag(sd_k^2 + floor^2) (+ W_k W_k'). Its ``log_prob(x_next.unsqueeze(-2))`` is the (..., D, T, K) table
-    of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume.
-    """
-    D, T, d = x_prev.shape
-    lead = A.shape[:-3]
-    loc = torch.einsum("...kij,nj->...nki", A, x_prev.reshape(D * T, d)) + b.unsqueeze(-3)
-    loc = loc.reshape(lead + (D, T) + loc.shape[-2:])
-    var = sd**2 + floor**2
-    pad = (1, 1)  # broadcast the regime parameters over (D, T)
-    var = var.reshape(lead + pad + var.shape[-2:])
-    if W is None:
-        return dist.Normal(loc, var.sqrt()).to_event(1)
-    W = W.reshape(lead + pad + W.shape[-3:])
-    return dist.LowRankMultivariateNormal(loc, W, var)
-
-
-class ARPosterior(NamedTuple):
-    """What :func:`regime_posterior` returns: smoothed (D, Tm, K) and stay (D, Tm-1) averaged over the draws, paths
-    (S, D, Tm) one FFBS path per draw, log_likelihood (D,) averaged over the draws, viterbi (D, Tm) under ``mean``."""
-
-    smoothed: torch.Tensor
-    stay: torch.Tensor
-    paths: torch.Tensor
-    log_likelihood: torch.Tensor
-    viterbi: torch.Tensor
-
-
-def regime_posterior(draws: dict, mean: dict, steps: "Steps", loglik, generator: torch.Generator,
-                     chunk: int | None = None) -> ARPosterior:
-    """The regime posterior of padded steps under S draws of the globals, as a pure function (dynamax style).
-
-    ``loglik(globals, steps) -> (s, D, Tm, K)`` gives the emission table. For each draw: exact forward-backward
-    (marginals p(z_t | x), p(z_t, z_{t+1} | x)) and one forward-filtering backward-sampling path; the Viterbi path
-    is taken under the point summary ``mean`` (leading draw axis of 1).
-    """
-    S = next(v for v in draws.values() if v is not None).shape[0]
-    D, Tm, d = steps.x_prev.shape
-    K = draws["P"].shape[-1]
-    chunk = chunk or max(1, int(1e7 // max(1, D * Tm * K * max(d, K))))  # draws per pass, bounding memory
-    smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
-    stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)
-    paths, log_lik = [], torch.zeros(D, dtype=torch.float64)
-    for lo in range(0, S, chunk):
-        g = {k: (None if v is None else v[lo : lo + chunk]) for k, v in draws.items()}
-        ll = loglik(g, steps)
-        init = first_step_logits(g["pi0"], g["P"])[:, None, :]  # (s, 1, K)
-        trans = _safe_log(g["P"])[:, None, None]  # (s, 1, 1, K, K)
-        post = hmm_smoother(init, trans, ll, steps.mask)
-        smoothed += post.smoothed.sum(0)
-        stay += torch.diagonal(post.pairwise, dim1=-2, dim2=-1).sum(-1).sum(0)
-        log_lik += post.log_marginal.sum(0)
-        paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=generator).paths[0])
-    ll_mean = loglik(mean, steps)[0]
-    best = hmm_viterbi(first_step_logits(mean["pi0"], mean["P"])[0], _safe_log(mean["P"][0]), ll_mean, steps.mask)
-    return ARPosterior(smoothed / S, stay / S, torch.cat(paths, dim=0), log_lik / S, best.path)
-
-
-class Steps(NamedTuple):
-    """The steps of every demo, padded: x_prev = x(t), x_next = x(t+1), (D, Tm, d); mask (D, Tm); lengths (D,)."""
-
-    x_prev: torch.Tensor
-    x_next: torch.Tensor
-    mask: torch.Tensor
-    lengths: np.ndarray
-
-    @classmethod
-    def of(cls, space: StateSpace, dtype=torch.float64) -> "Steps":
-        n = np.array([len(x) - 1 for x in space.states])
-        D, Tm, d = len(n), int(n.max()), space.dim
-        x_prev = torch.zeros(D, Tm, d, dtype=dtype)
-        x_next = torch.zeros(D, Tm, d, dtype=dtype)
-        mask = torch.zeros(D, Tm, dtype=torch.bool)
-        for i, x in enumerate(space.states):
-            xt = torch.as_tensor(x, dtype=dtype)
-            x_prev[i, : n[i]] = xt[:-1]
-            x_next[i, : n[i]] = xt[1:]
-            mask[i, : n[i]] = True
-        return cls(x_prev, x_next, mask, n)
+__all__ = ["ARHMM"]
 
 
 class ARHMM(ChangepointModel):
@@ -177,7 +81,7 @@ class ARHMM(ChangepointModel):
     inference : ``"svi"`` or ``"nuts"`` (small problems; validates the SVI posterior)
     num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
     restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
-    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm_init``)
+    init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm/init.py``)
     nuts_samples, nuts_warmup, nuts_max_tree_depth : NUTS settings
     dtype : ``"float32"`` (SVI speed) or ``"float64"``; posteriors are always computed in float64
     progress : show progress bars (None: when interactive)

@@ -1,0 +1,13 @@
+"""An autoregressive HMM (a switching VAR(1) on the recorded states) behind the change-point contract.
+
+- ``model.py``     the sticky HDP-HMM prior, the guide, SVI and NUTS fits, draws of the globals (class ``ARHMM``)
+- ``emission.py``  one step's emission law and the padded steps (shared with the latent-state SLDS)
+- ``posterior.py`` the regime posterior as a pure function of draws of the globals and the steps
+- ``init.py``      k-means + least squares + sticky hard EM + evidence merges: where the fit starts
+"""
+
+from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, first_step_logits, slds_emission
+from tscdl_bayes.changepoints.arhmm.model import ARHMM
+from tscdl_bayes.changepoints.arhmm.posterior import ARPosterior, regime_posterior
+
+__all__ = ["ARHMM", "Steps", "slds_emission", "first_step_logits", "ARPosterior", "regime_posterior"]
