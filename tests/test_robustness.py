@@ -37,7 +37,22 @@ def _slds():
                    n_draws=4, progress=False)
 
 
-MODELS = {"bayes-dpgmm": _bayes_dpgmm, "slds": _slds}
+def _arhmm():
+    from tscdl_bayes.changepoints.arhmm import ARHMM
+    from tscdl_bayes.segmenter import ARHMMTSC
+
+    return ARHMMTSC(changepoints=ARHMM(n_regimes=3, num_steps=15, min_steps=5, restarts=1, init_em_iters=1),
+                    n_draws=4, progress=False)
+
+
+def _activity():
+    from tscdl_bayes.changepoints.segments import ContextSegments
+    from tscdl_bayes.segmenter import Segmenter
+
+    return Segmenter(changepoints=ContextSegments(), n_draws=4, rho=0.0, min_gap=3, progress=False)
+
+
+MODELS = {"bayes-dpgmm": _bayes_dpgmm, "slds": _slds, "arhmm": _arhmm, "activity": _activity}
 
 
 @st.composite

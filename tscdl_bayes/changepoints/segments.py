@@ -145,9 +145,14 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.duration_ = int(self.min_duration) if self.min_duration > 0 else int(round(self.min_widths * w))
         self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
         self.power_ = 1.0 / w if self.power <= 0 else float(self.power)
-        # within-segment covariance: half the covariance of differences one context width apart
-        diffs = np.concatenate([y[w:] - y[:-w] for y in Y if len(y) > w]) if w > 0 else np.concatenate(Y)
-        within = np.cov(diffs, rowvar=False).reshape(Y[0].shape[1], -1) / 2.0
+        # within-segment covariance: half the covariance of differences one context width apart (or as far apart
+        # as the longest demo allows; the identity when no demo has two frames)
+        p = Y[0].shape[1]
+        lag = min(w, max(len(y) for y in Y) - 1)
+        diffs = [y[lag:] - y[:-lag] for y in Y if lag >= 1 and len(y) > lag]
+        diffs = np.concatenate(diffs) if diffs else np.zeros((0, p))
+        within = np.cov(diffs, rowvar=False).reshape(p, p) / 2.0 if len(diffs) > 1 else np.eye(p)
+        within = np.where(np.isfinite(within), within, 0.0) + 1e-9 * np.eye(p)
         evals, evecs = np.linalg.eigh(within)
         white = evecs / np.sqrt(np.maximum(evals, 1e-6))
         Z = np.concatenate([y @ white for y in Y])
