@@ -10,7 +10,7 @@ from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, 
 
 __all__ = ["add_parser", "main"]
 
-DEFAULT_MODELS = "tscdl-point,bayes-dpgmm,slds"
+DEFAULT_MODELS = "tscdl-point,bayes-dpgmm,arhmm"  # the latent-state slds: add it with --models (minutes a fit)
 
 _DESCRIPTION = f"""\
 Run every model in --models (default {DEFAULT_MODELS}) with the leave-one-out jackknife on the same demos and
