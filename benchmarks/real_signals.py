@@ -96,8 +96,7 @@ def run_preset(name, demos, seed=0, overrides=None):
     seg.fit(demos)
     result = seg.result_
     frames = result.predicted_frames(0.5)
-    counts = result.diagnostics.get("transition_counts") if isinstance(result.diagnostics, dict) else None
-    return [np.asarray(frames[d], dtype=int) for d in demos.ids], counts
+    return [np.asarray(frames[d], dtype=int) for d in demos.ids]
 
 
 def score(demos, preds, tol):
@@ -136,7 +135,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 try:
                     if peer is None:
-                        preds, _ = run_preset(method, demos, args.seed, overrides)
+                        preds = run_preset(method, demos, args.seed, overrides)
                     else:
                         preds = peer(demos, task)
                 except Exception as exc:  # a peer or model failing is a figure too

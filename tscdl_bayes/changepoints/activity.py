@@ -66,6 +66,13 @@ class ContextStatistics:
     axes), each change placed on its frame by the single frames, and a transition described by the activity before
     and after it. Needs ``context``, ``context_periods``, ``variance`` on the model."""
 
+    #: the keywords both activity models take (each class adds its own; ``params.specs_of`` merges them)
+    param_specs = {
+        "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
+        "variance": Float(gt=0, le=1), "power": Float(ge=0), "frame_shrinkage": Float(gt=0),
+        "frame_power": Float(ge=0), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
+    }
+
     def _statistics(self, space: StateSpace) -> list[np.ndarray]:
         raw = [context_features(x, self.width_) for x in space.states]
         return [((r - self.stat_mean_) / self.stat_scale_) @ self.axes_ for r in raw]
@@ -151,12 +158,9 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     name = "activity-hsmm"
 
     param_specs = {
-        "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
-        "variance": Float(gt=0, le=1), "min_regimes": Int(lo=2), "max_regimes": Int(lo=2, hi=50),
-        "prior_scale": Float(gt=0), "prior_dof": Float(gt=0), "stay_a": Float(gt=0), "stay_b": Float(gt=0),
-        "exit_conc": Float(gt=0), "init_conc": Float(gt=0), "power": Float(ge=0), "max_iter": Int(lo=1),
-        "tol": Float(gt=0), "restarts": Int(lo=1), "frame_shrinkage": Float(gt=0), "frame_power": Float(ge=0),
-        "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
+        "min_regimes": Int(lo=2), "max_regimes": Int(lo=2, hi=50), "prior_scale": Float(gt=0),
+        "prior_dof": Float(gt=0), "stay_a": Float(gt=0), "stay_b": Float(gt=0), "exit_conc": Float(gt=0),
+        "init_conc": Float(gt=0), "max_iter": Int(lo=1), "tol": Float(gt=0), "restarts": Int(lo=1),
     }
 
     def __init__(

@@ -34,7 +34,7 @@ import numpy as np
 from tscdl_bayes.changepoints.activity import ContextStatistics
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.inference.partition import partition_map, partition_posterior, partition_sample
-from tscdl_bayes.params import Bool, Float, Int, Optional
+from tscdl_bayes.params import Float, Int
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["ContextSegments"]
@@ -59,11 +59,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     name = "segments"
 
-    param_specs = {
-        "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
-        "variance": Float(gt=0, le=1), "power": Float(ge=0), "min_widths": Float(gt=0), "n_rates": Int(lo=1),
-        "block": Int(lo=0), "between_floor": Float(gt=0), "frame_shrinkage": Float(gt=0), "frame_power": Float(ge=0),
-        "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
+    param_specs = {  # beside ContextStatistics' shared ones
+        "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
     }
 
     def __init__(
