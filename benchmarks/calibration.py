@@ -9,16 +9,20 @@
    (hi - lo, frames), the mean signed error of the posterior median (median - truth, matched transitions), and the
    boundary F1 per seed (mean and worst decile). Next to them, on the same true transitions, the jackknife window of
    the point estimate (``tscdl-point`` with the jackknife, Section IV-B), read as mean +- z_q sd.
-2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the true
-   first transition time among the posterior draws' first transition times (ties broken at random); a rank histogram
-   and a chi-square test of uniformity. ``bayes-dpgmm`` is run with window 1 (its prior is a prior over single rows;
-   with overlapping windows no data set is drawn from it) on one demo of iid rows; the AR-HMM (``slds``) on one demo
-   simulated from its sticky HDP-HMM prior, states not standardised.
+2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the
+   true first transition time among the posterior draws' first transition times (ties broken at random); a rank
+   histogram and a chi-square test of uniformity (``SBC``). ``bayes-dpgmm`` is run with window 1 (its prior is a
+   prior over single rows; with overlapping windows no data set is drawn from it) on one demo of iid rows; ``arhmm``
+   on one demo simulated from its sticky HDP-HMM prior, states not standardised; ``slds`` on the same switching
+   dynamics as a latent state seen through its sensor noise; ``activity`` on statistics drawn from its
+   product-partition prior (the exact recursion and its draws; the context statistics are a transform of the data,
+   not part of the generative model). ``activity-hsmm`` has no SBC here.
 
 Results go to ``--out`` (JSON lines, one per fit, so an interrupted run resumes where it stopped; ``calibration.png``
 with the coverage curves and the rank histograms) and a table on stdout.
 
-    python benchmarks/calibration.py [--seeds 20] [--models bayes-dpgmm slds] [--sbc 30] [--out /tmp/calibration]
+    python benchmarks/calibration.py [--seeds 20] [--models bayes-dpgmm arhmm slds activity activity-hsmm] [--sbc 30]
+        [--out /tmp/calibration]
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from synthetic_conditions import HELD_OUT_SEEDS, TUNING_SEEDS  # noqa: E402
 
 LEVELS = (0.5, 0.8, 0.9, 0.95)
+#: every Bayesian preset (models/*.toml whose change points come with posterior draws)
+BAYESIAN = ("bayes-dpgmm", "arhmm", "slds", "activity", "activity-hsmm")
 TOL = 3
 
 
@@ -195,37 +201,117 @@ def sbc_dpgmm(rep: int, n_rows: int, n_draws: int) -> float:
     return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
 
 
-def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
-    """One SBC replicate of the AR-HMM: data from its own prior (sticky HDP-HMM, slow linear dynamics)."""
-    from tscdl_bayes.changepoints.slds import SLDS
-    from tscdl_bayes.states import build_states
-
-    rng = np.random.default_rng([13, rep])
-    K, d = 4, 2
-    m = SLDS(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+def _sticky_path(rng, m, K: int, n: int) -> np.ndarray:
+    """A regime path of n steps from the sticky weak-limit HDP-HMM prior of ``m`` (gamma, alpha, kappa)."""
     v = rng.beta(1.0, m.gamma, size=K - 1)
     beta = np.append(v, 1.0) * np.concatenate([[1.0], np.cumprod(1 - v)])
     base = np.maximum(m.alpha * beta, 1e-4)
     pi0 = rng.dirichlet(base)
     P = np.stack([rng.dirichlet(base + m.kappa * np.eye(K)[k]) for k in range(K)])
+    z = np.zeros(n, dtype=int)
+    z[0] = rng.choice(K, p=pi0 @ P)
+    for t in range(1, n):
+        z[t] = rng.choice(K, p=P[z[t - 1]])
+    return z
+
+
+def _switching_ar(rng, m, z: np.ndarray, d: int) -> np.ndarray:
+    """States x(0..T-1) of the switching VAR(1) x(t+1) = A_z x(t) + b_z + e, parameters from ``m``'s prior."""
+    K = int(z.max()) + 1
     A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
     b = rng.normal(0.0, m.b_scale, size=(K, d))
     sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
-    z = np.zeros(n_frames - 1, dtype=int)
-    z[0] = rng.choice(K, p=pi0 @ P)
-    for t in range(1, n_frames - 1):
-        z[t] = rng.choice(K, p=P[z[t - 1]])
-    x = np.zeros((n_frames, d))
+    x = np.zeros((len(z) + 1, d))
     x[0] = rng.normal(0.0, 1.0, size=d)
-    for t in range(n_frames - 1):
-        k = z[t]
+    for t, k in enumerate(z):
         x[t + 1] = A[k] @ x[t] + b[k] + rng.normal(0.0, np.sqrt(sd[k] ** 2 + m.noise_floor ** 2))
+    return x
+
+
+def _rank(rng, sims: np.ndarray, true: int) -> float:
+    return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
+
+
+def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
+    """One SBC replicate of the AR-HMM: data from its own prior (sticky HDP-HMM, slow linear dynamics)."""
+    from tscdl_bayes.changepoints.arhmm import ARHMM
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([13, rep])
+    K, d = 4, 2
+    m = ARHMM(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+    z = _sticky_path(rng, m, K, n_frames - 1)
+    x = _switching_ar(rng, m, z, d)
     space = build_states(_memory_demos(x), "K", standardize=False)
     m.fit(space)
     post = m.posterior(space, n_draws, seed=rep)
-    sims = np.array([_first_change(p) for p in post.paths[0]])
-    true = _first_change(z)
-    return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
+    return _rank(rng, np.array([_first_change(p) for p in post.paths[0]]), _first_change(z))
+
+
+def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
+    """One SBC replicate of the latent-state SLDS: the same switching VAR(1), now a latent state s, seen through
+    y = s + v, v ~ N(0, diag(r^2 + floor^2)), r from the model's LogNormal prior (C = I)."""
+    from tscdl_bayes.changepoints.slds import SLDS
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([14, rep])
+    K, d = 4, 2
+    m = SLDS(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+    z = _sticky_path(rng, m, K, n_frames - 1)
+    s = _switching_ar(rng, m, z, d)
+    r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
+    y = s + rng.normal(0.0, 1.0, size=s.shape) * np.sqrt(r**2 + m.obs_noise_floor**2)
+    space = build_states(_memory_demos(y), "K", standardize=False)
+    m.fit(space)
+    post = m.posterior(space, n_draws, seed=rep)
+    return _rank(rng, np.array([_first_change(p) for p in post.paths[0]]), _first_change(z))
+
+
+def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
+    """One SBC replicate of ``activity``'s change-point posterior (``inference.partition``), on its own prior.
+
+    The model's generative part is over the (whitened) context statistics, not over raw frames, so the replicate
+    draws statistics: segment lengths D + Geometric(q), q from the model's grid; each segment's mean from
+    N(0, diag(s^2)); frames N(mean, I) (power 1: the statistics are drawn independent, so nothing is counted
+    twice). The fitted pieces the model would estimate from data (rate grid, between-segment variance, minimum
+    duration, block of one frame) are set to the prior's, so the test is of the exact recursion and its draws."""
+    from tscdl_bayes.changepoints.segments import ContextSegments
+    from tscdl_bayes.inference.partition import partition_posterior, partition_sample
+
+    rng = np.random.default_rng([15, rep])
+    p, D = 2, 5
+    m = ContextSegments(block=1, random_state=rep)
+    m.width_, m.power_, m.duration_ = 4, 1.0, D
+    m.between_ = np.full(p, 4.0)
+    means = np.geomspace(2.0 * D, float(n_frames), 8)
+    rates = 1.0 / (means - D + 1.0)
+    q = rates[rng.integers(len(rates))]
+    ends, t = [], -1
+    while True:
+        t += D + rng.geometric(q) - 1
+        if t >= n_frames - 1:
+            break
+        ends.append(t)
+    y = np.zeros((n_frames, p))
+    for a, b in zip([-1] + ends, ends + [n_frames - 1]):
+        y[a + 1:b + 1] = rng.normal(0.0, np.sqrt(m.between_)) + rng.normal(0.0, 1.0, size=(b - a, p))
+    seg = m._segment_table(y)
+    # the posterior over q on the same grid (uniform prior), then S joint draws (q_s, segmentation)
+    posts = [partition_posterior(seg, D, qq) for qq in rates]
+    lz = np.array([pp.log_z for pp in posts])
+    w = np.exp(lz - lz.max())
+    w /= w.sum()
+    sims = []
+    for s in range(n_draws):
+        r = rng.choice(len(rates), p=w)
+        e = partition_sample(seg, D, rates[r], posts[r], rng)
+        sims.append(int(e[0]) + 1 if len(e) else n_frames)
+    true = ends[0] + 1 if ends else n_frames
+    return _rank(rng, np.array(sims), true)
+
+
+#: the model each SBC replicate exercises, its function and data size (rows / frames)
+SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("slds", sbc_slds, 60), ("activity", sbc_activity, 120))
 
 
 def rank_test(ranks: np.ndarray, bins: int = 5) -> tuple[np.ndarray, float]:
@@ -279,7 +365,8 @@ def plot(summary, models, sbc: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--models", nargs="+", default=["bayes-dpgmm", "slds"])
+    ap.add_argument("--models", nargs="+", default=list(BAYESIAN),
+                    help="Bayesian presets to score (default: all of them)")
     ap.add_argument("--seeds", type=int, default=20, help="how many of HELD_OUT_SEEDS (at least 20 for the README)")
     ap.add_argument("--conditions", nargs="+", default=None)
     ap.add_argument("--demos", type=int, default=6)
@@ -332,7 +419,7 @@ def main(argv=None) -> int:
     sbc_log = args.out / "sbc.jsonl"
     sbc_recs = _load(sbc_log)
     sbc = {}
-    for m, fn, size in (("bayes-dpgmm", sbc_dpgmm, 40), ("slds", sbc_slds, 60)):
+    for m, fn, size in SBC:
         if m not in args.models or args.sbc <= 0:
             continue
         have = {r["rep"] for r in sbc_recs if r["model"] == m}
