@@ -106,6 +106,21 @@ def test_segments_recover_each_demos_activities_and_draws_are_reproducible():
                                   model.global_draws(3, 0)["segment_rate"][0])
 
 
+def test_segments_pruned_recursion_gives_the_exact_posterior_on_a_task():
+    """The default pruning (1e-12 of the best candidate) against the exact recursion: same rate posterior, same
+    draws, same P(change) to 1e-8."""
+    demos = periodic_task(seed=2)
+    space = build_states(demos, "K")
+    pruned = ContextSegments(random_state=0).fit(space)
+    exact = ContextSegments(random_state=0, prune=0.0).fit(space)
+    np.testing.assert_allclose(pruned.rate_weights_, exact.rate_weights_, atol=1e-8)
+    a, b = pruned.posterior(space, n_draws=10, seed=0), exact.posterior(space, n_draws=10, seed=0)
+    for i in range(len(demos)):
+        np.testing.assert_array_equal(a.paths[i], b.paths[i])
+        np.testing.assert_array_equal(a.map_path[i], b.map_path[i])
+        np.testing.assert_allclose(a.p_transition[i], b.p_transition[i], atol=1e-8)
+
+
 def test_bad_regime_range_is_a_named_error():
     from tscdl_bayes.errors import InputError
 

@@ -98,7 +98,8 @@ class ContextStatistics:
         """Move each change of a sampled path to a frame drawn from its exact local posterior: the change k -> j
         lies after frame tau with probability proportional to prod_{t<=tau} N_k(x_t) prod_{t>tau} N_j(x_t), tau within
         the context width of the sampled change and between its neighbours. Adds those probabilities to
-        ``p_acc`` (P(change after t), summed over draws)."""
+        ``p_acc`` (P(change after t), summed over draws). ``cum``: the cumulative log-likelihoods (T + 1, K), or a
+        function (k, j, taus) -> C_k(tau) - C_j(tau) up to a constant (evaluated near the change only)."""
         n = len(path)
         change = np.flatnonzero(path[:-1] != path[1:])
         if len(change) == 0:
@@ -112,7 +113,7 @@ class ContextStatistics:
             hi = min(c + h, (c + bounds[c_i + 2]) // 2, n - 2)
             taus = np.arange(lo, hi + 1)
             # log p = sum_{t<=tau} l_k(t) + sum_{t>tau} l_j(t) = const + C_k(tau) - C_j(tau)
-            score = cum[taus + 1, k] - cum[taus + 1, j]
+            score = cum(k, j, taus) if callable(cum) else cum[taus + 1, k] - cum[taus + 1, j]
             prob = np.exp(score - score.max())
             prob /= prob.sum()
             p_acc[taus] += prob

@@ -16,8 +16,9 @@ covariance of segment means is diagonal (both estimated from all demos)::
 
 The power counts each frame once: neighbouring context windows share width - 1 frames. q has a uniform prior on a
 grid of mean segment lengths; its posterior pools all demos. Inference is exact (:mod:`tscdl_bayes.inference.
-partition`): P(a change after t | y), mixed over the q grid, and joint draws (q_s, then a segmentation). Each change
-of a draw is then placed on its frame by the single frames x(t) of the two segments it separates (Gaussians of
+partition`), up to pruning change candidates whose relative weight falls below ``prune`` (1e-12; the tests bound
+what it changes): P(a change after t | y), mixed over the q grid, and joint draws (q_s, then a segmentation). Each
+change of a draw is then placed on its frame by the single frames x(t) of the two segments it separates (Gaussians of
 each segment's own frames; the exact local posterior of the split, as in ``ContextStatistics._refine``), and P(change
 after t) is that local posterior averaged over the draws.
 
@@ -33,11 +34,18 @@ import numpy as np
 
 from tscdl_bayes.changepoints.activity import ContextStatistics
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.inference.partition import partition_map, partition_posterior, partition_sample
+from tscdl_bayes.inference.partition import SegmentScore, partition_posterior, partition_sample
 from tscdl_bayes.params import Float, Int
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["ContextSegments"]
+
+
+def _path_of(ends: np.ndarray, T: int) -> np.ndarray:
+    """The segment index of each frame, given the increasing frames after which a new segment starts."""
+    step = np.zeros(T, dtype=np.int64)
+    step[np.asarray(ends, dtype=np.int64) + 1] = 1
+    return np.cumsum(step)
 
 
 class ContextSegments(ContextStatistics, ChangepointModel):
@@ -50,8 +58,11 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     min_widths : the default minimum duration, in context widths
     n_rates : size of the grid of mean segment lengths (geometric, from 2 min_duration to the longest demo)
     block : changes are searched on edges this many frames apart (0: a quarter of the context width), then placed
-        on their frame; the exact recursion costs O((T / block)^2) per demo
+        on their frame
     between_floor : smallest between-segment variance of a whitened statistic
+    prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
+        2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
+        frames; 0 = the exact recursion, O((T / block)^2)
     frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame (as
         :class:`~tscdl_bayes.changepoints.activity.ActivityHSMM`)
     random_state : seed
@@ -61,6 +72,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
+        "prune": Float(ge=0, lt=1),
     }
 
     def __init__(
@@ -75,6 +87,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         n_rates: int = 8,
         block: int = 0,
         between_floor: float = 0.05,
+        prune: float = 1e-12,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
@@ -89,6 +102,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.n_rates = n_rates
         self.block = block
         self.between_floor = between_floor
+        self.prune = prune
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
         self.progress = progress
@@ -104,24 +118,25 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         b = max(1, int(self.block) if self.block > 0 else int(self.width_) // 4)
         return np.append(np.arange(0, T, b), T)
 
-    def _segment_table(self, y: np.ndarray) -> np.ndarray:
-        """seg[a, b]: log marginal likelihood of blocks a..b (frames edges[a]..edges[b+1]-1) as one segment, up to
+    def _segment_table(self, y: np.ndarray) -> SegmentScore:
+        """seg(a, b): log marginal likelihood of blocks a..b (frames edges[a]..edges[b+1]-1) as one segment, up to
         terms every segmentation of the demo shares: -1/2 sum_j log(1 + n s_j^2 / v) + sum_j A_j^2 s_j^2 /
-        (2 v (v + n s_j^2)), n frames, A their sum, v = 1 / power."""
+        (2 v (v + n s_j^2)), n frames, A their sum, v = 1 / power; computed on demand from cumulative sums."""
         T, p = y.shape
         edges = self._blocks(T)
-        nb = len(edges) - 1
         v = 1.0 / self.power_
         s2 = self.between_
         C = np.concatenate([np.zeros((1, p)), np.cumsum(y, axis=0)])[edges]
-        seg = np.full((nb + 1, nb), -np.inf)
-        for a in range(nb):
-            b = np.arange(a, nb)
-            n = (edges[b + 1] - edges[a])[:, None]
+        D = self.duration_
+
+        def fn(a, b):
+            n = edges[b + 1] - edges[a]
             A = C[b + 1] - C[a]
-            val = (-0.5 * np.log1p(n * s2[None] / v) + A**2 * s2[None] / (2 * v * (v + n * s2[None]))).sum(1)
-            seg[a, b] = np.where(n[:, 0] >= self.duration_, val, -np.inf)
-        return seg
+            ns = n[..., None] * s2
+            val = (-0.5 * np.log1p(ns / v) + A**2 * s2 / (2 * v * (v + ns))).sum(-1)
+            return np.where(n >= D, val, -np.inf)
+
+        return SegmentScore(len(edges) - 1, fn)
 
     def _grid(self, T: int) -> tuple[np.ndarray, int]:
         """Block edges and the minimum duration in blocks."""
@@ -129,10 +144,10 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         b = edges[1] - edges[0] if len(edges) > 1 else 1
         return edges, max(1, int(np.ceil(self.duration_ / b)))
 
-    def _block_rate(self, q: float, T: int) -> float:
+    def _block_rate(self, q, T: int):
         edges = self._blocks(T)
         b = edges[1] - edges[0] if len(edges) > 1 else 1
-        return float(1.0 - (1.0 - q) ** b)
+        return 1.0 - (1.0 - np.asarray(q, dtype=float)) ** b
 
     def fit(self, space: StateSpace) -> "ContextSegments":
         start = time.perf_counter()
@@ -163,9 +178,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.rates_ = 1.0 / np.maximum(means - self.duration_ + 1.0, 1.0)  # q with mean length D + (1 - q) / q
         log_z = np.zeros(len(self.rates_))
         for y in Yw:
-            seg = self._segment_table(y)
             _, Db = self._grid(len(y))
-            log_z += [partition_posterior(seg, Db, self._block_rate(q, len(y))).log_z for q in self.rates_]
+            log_z += partition_posterior(self._segment_table(y), Db, self._block_rate(self.rates_, len(y)),
+                                         prune=self.prune, backward=False).log_z
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
         self.diagnostics_ = {
@@ -200,19 +215,32 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
 
     # -- the posterior ------------------------------------------------------------------------------------------------
-    def _segment_frames(self, x: np.ndarray, path: np.ndarray) -> np.ndarray:
-        """Cumulative single-frame log-likelihoods (T + 1, n_segments) under each segment's own Gaussian."""
+    def _segment_frames(self, x: np.ndarray, path: np.ndarray):
+        """The split score of the refinement, (k, j, taus) -> sum_{t <= tau} l_k(t) - l_j(t) up to a constant, with
+        l_k the single-frame log-likelihood under segment k's own Gaussian; evaluated on the frames near the change
+        only, so that a draw costs O(T), not O(T x segments)."""
         d = x.shape[1]
-        cols = []
-        for k in range(int(path.max()) + 1):
-            xs = x[path == k]
-            mean = xs.mean(0)
-            cov = np.cov(xs, rowvar=False).reshape(d, d) if len(xs) > 1 else np.zeros((d, d))
-            prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
-            diff = x - mean
-            ll = self.frame_power_ * (0.5 * np.linalg.slogdet(prec)[1] - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
-            cols.append(ll)
-        return np.concatenate([np.zeros((1, len(cols))), np.cumsum(np.stack(cols, 1), axis=0)])
+        starts = np.concatenate([[0], np.flatnonzero(path[:-1] != path[1:]) + 1, [len(path)]])
+        gauss = {}
+
+        def params(k):
+            if k not in gauss:
+                xs = x[starts[k] : starts[k + 1]]
+                cov = np.cov(xs, rowvar=False).reshape(d, d) if len(xs) > 1 else np.zeros((d, d))
+                prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
+                gauss[k] = (xs.mean(0), prec, 0.5 * np.linalg.slogdet(prec)[1])
+            return gauss[k]
+
+        def ll(k, xs):
+            mean, prec, half_logdet = params(k)
+            diff = xs - mean
+            return self.frame_power_ * (half_logdet - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
+
+        def score(k, j, taus):
+            xs = x[taus[0] : taus[-1] + 1]
+            return np.cumsum(ll(k, xs) - ll(j, xs))
+
+        return score
 
     def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
         self._check_fitted()
@@ -228,30 +256,23 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             T = len(y)
             seg = self._segment_table(y)
             edges, Db = self._grid(T)
-            posts = {}
-            for r in np.unique(np.concatenate([rate_idx, [int(np.argmax(self.rate_weights_))]])):
-                posts[int(r)] = partition_posterior(seg, Db, self._block_rate(self.rates_[r], T))
+            rates = self._block_rate(self.rates_, T)
+            post = partition_posterior(seg, Db, rates, prune=self.prune)
             paths = np.zeros((S, T), dtype=np.int64)
             p_acc = np.zeros(T)
             x = space.states[i]
             for s in range(S):
                 rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
                 r = int(rate_idx[s])
-                ends = edges[partition_sample(seg, Db, self._block_rate(self.rates_[r], T), posts[r], rng) + 1] - 1
-                path = np.zeros(T, dtype=np.int64)
-                for e in ends:
-                    path[e + 1:] += 1
+                ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng) + 1] - 1
+                path = _path_of(ends, T)
                 if len(ends):
                     path = self._refine(path, self._segment_frames(x, path), rng, p_acc)
                 paths[s] = path
             frames.append(np.arange(T))
             out_paths.append(paths)
             p_trans.append(np.clip(p_acc[: T - 1] / S, 0.0, 1.0))
-            mp = np.zeros(T, dtype=np.int64)
-            best = self._block_rate(self.rates_[int(np.argmax(self.rate_weights_))], T)
-            for e in edges[partition_map(seg, Db, best) + 1] - 1:
-                mp[e + 1:] += 1
-            map_path.append(mp)
+            map_path.append(_path_of(edges[post.map_ends[int(np.argmax(self.rate_weights_))] + 1] - 1, T))
         n_reg = int(max(p.max() for p in out_paths) + 1)
         return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path,
                                n_regimes=max(n_reg, int(max(m.max() for m in map_path)) + 1),

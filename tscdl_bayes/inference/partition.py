@@ -1,4 +1,5 @@
-"""Exact Bayesian multiple change-point inference per sequence: a product-partition model (Fearnhead 2006).
+"""Bayesian multiple change-point inference per sequence: a product-partition model (Fearnhead 2006), exact or with
+Fearnhead & Liu (2007) pruning so that its cost is linear in the sequence length.
 
 A sequence y_0..y_{T-1} is cut into segments; each segment's length L has the prior P(L) = q (1 - q)^(L - D) for
 L >= D (a minimum duration D and a geometric tail; the last segment is censored: P(L' >= L)), and, given its
@@ -10,16 +11,29 @@ with F[t] = log p(y_0..t, a segment ends at t) and G[t] = log p(y_{t+1}.. | a se
     P(a segment ends at t | y) = exp(F[t] + G[t] - log Z)
 
 and a segmentation is drawn exactly by sampling the last segment's start, then the one before, and so on.
-``seg`` is a dense (T + 1, T) array indexed [start, end] (entries with end - start + 1 < D are ignored).
+
+``seg`` is either a dense (T + 1, T) array indexed [start, end] or a :class:`SegmentScore` (a callable
+``seg(starts, ends)`` that broadcasts its integer arrays, plus its length ``T``), so that no T x T table is stored;
+entries with end - start + 1 < D are ignored.
+
+**Pruning** (``prune`` = eps > 0). The exact forward pass sums over every earlier change s, O(T^2). After the data
+up to t, the weight of "the current segment started after s" is W_t(s) = F[s] + seg[s+1, t] + log P(L' >= t - s);
+a candidate s with W_t(s) < log(eps) + max_s' W_t(s') (for every rate q of the grid, once it is at least D old) is
+dropped for good (Fearnhead & Liu 2007, Section 3's threshold variant; Killick et al.'s PELT is its max-product
+twin). Then each candidate lives about as long as the segment after it plus the next one, and the cost is
+O(T x the typical segment length): linear in T when the number of changes grows with T. Every output (the
+evidence, F, G, the marginals, the draws, the MAP) is the *exact* posterior of the product-partition model whose
+segments are the kept (start, end) pairs; the mass dropped at each pruning step is below eps x (number of
+candidates) of the total at that step. ``prune = 0`` is the exact model.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
-__all__ = ["PartitionPosterior", "partition_posterior", "partition_sample", "partition_map"]
+__all__ = ["PartitionPosterior", "SegmentScore", "partition_posterior", "partition_sample", "partition_map"]
 
 _NEG = -np.inf
 
@@ -31,62 +45,153 @@ def _lse(x: np.ndarray, axis: int = -1) -> np.ndarray:
         return np.log(np.sum(np.exp(x - m), axis=axis)) + np.squeeze(m, axis=axis)
 
 
+class SegmentScore:
+    """The segment marginal likelihood as a function: ``score(starts, ends)`` -> log p(y_start..y_end as one
+    segment), numpy-broadcast over integer arrays; ``T`` is the sequence length."""
+
+    def __init__(self, T: int, fn: Callable[[np.ndarray, np.ndarray], np.ndarray]):
+        self.T = int(T)
+        self._fn = fn
+
+    def __call__(self, a, b) -> np.ndarray:
+        return self._fn(np.asarray(a), np.asarray(b))
+
+
+def _as_score(seg) -> SegmentScore:
+    if isinstance(seg, SegmentScore):
+        return seg
+    seg = np.asarray(seg, dtype=float)
+    return SegmentScore(seg.shape[1], lambda a, b: seg[a, b])
+
+
 class PartitionPosterior(NamedTuple):
-    """F (T,), G (T,), log_z, p_end (T - 1,): P(a segment ends at t | y) for t < T - 1."""
+    """F (T,), G (T,), log_z, p_end (T - 1,): P(a segment ends at t | y) for t < T - 1; with a grid of R rates, a
+    leading axis R on each (log_z (R,)). The kept segments: those with end t that start after ``cand[ptr[t]:
+    ptr[t + 1]]`` (the candidate previous ends, -1 for the sequence start), equivalently s + D <= t <= death[s + 1];
+    ``map_ends`` the most probable segmentation per rate (a list of arrays)."""
 
     F: np.ndarray
     G: np.ndarray
-    log_z: float
+    log_z: np.ndarray | float
     p_end: np.ndarray
+    ptr: np.ndarray
+    cand: np.ndarray
+    death: np.ndarray
+    map_ends: list
+
+    def at(self, r: int) -> "PartitionPosterior":
+        """The posterior of rate r of a grid."""
+        if np.ndim(self.log_z) == 0:
+            return self
+        return PartitionPosterior(self.F[r], self.G[r], float(self.log_z[r]), self.p_end[r], self.ptr, self.cand,
+                                  self.death, [self.map_ends[r]])
 
 
-def _length_logs(T: int, D: int, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """log P(L) and log P(L' >= L) for L = 0..T (-inf below D)."""
-    L = np.arange(T + 1)
-    lp = np.where(L >= D, np.log(q) + (L - D) * np.log1p(-q), _NEG)
-    ls = np.where(L >= D, (L - D) * np.log1p(-q), _NEG)
+def _length_logs(T: int, D: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log P(L) and log P(L' >= L) for L = 0..T (-inf below D), one row per rate: (R, T + 1) each."""
+    L = np.arange(T + 1)[None, :]
+    q = np.asarray(q, dtype=float).reshape(-1, 1)
+    tail = (L - D) * np.log1p(-q)
+    lp = np.where(L >= D, np.log(q) + tail, _NEG)
+    ls = np.where(L >= D, tail, _NEG)
     return lp, ls
 
 
-def partition_posterior(seg: np.ndarray, D: int, q: float) -> PartitionPosterior:
-    T = seg.shape[1]
-    lp, ls = _length_logs(T, D, q)
-    F = np.full(T, _NEG)
-    # F index shift: Fx[s + 1] = F[s], Fx[0] = F[-1] = 0
-    Fx = np.full(T + 1, _NEG)
-    Fx[0] = 0.0
-    for t in range(T - 1):
-        s = np.arange(-1, t - D + 1)  # previous end
-        if len(s) == 0:
-            continue
-        F[t] = _lse(Fx[s + 1] + seg[s + 1, t] + lp[t - s])
-        Fx[t + 1] = F[t]
-    s = np.arange(-1, T - D)
-    log_z = float(_lse(Fx[s + 1] + seg[s + 1, T - 1] + ls[T - 1 - s])) if len(s) else _NEG
-    G = np.full(T, _NEG)
-    G[T - 1] = 0.0
-    for t in range(T - 2, -1, -1):
-        u = np.arange(t + D, T - 1)  # the next segment ends at u < T - 1 ...
-        terms = [seg[t + 1, u] + lp[u - t] + G[u]] if len(u) else []
-        if T - 1 - t >= D:  # ... or it is the last one
-            terms.append(np.array([seg[t + 1, T - 1] + ls[T - 1 - t]]))
-        G[t] = _lse(np.concatenate(terms)) if terms else _NEG
-    p_end = np.exp(np.clip(F[: T - 1] + G[: T - 1] - log_z, -700, 0))
-    return PartitionPosterior(F, G, log_z, p_end)
+def partition_posterior(seg, D: int, q, prune: float = 0.0, backward: bool = True) -> PartitionPosterior:
+    """The posterior for a rate q (a float) or for each rate of a grid (an array: outputs get a leading axis), the
+    kept segments shared by all rates. ``prune``: the relative weight below which a change candidate is dropped
+    (module docstring; 0 = exact). ``backward=False`` skips G and the marginals (the evidence and MAP only)."""
+    score = _as_score(seg)
+    T = score.T
+    scalar = np.ndim(q) == 0
+    qs = np.atleast_1d(np.asarray(q, dtype=float))
+    R = len(qs)
+    lp, ls = _length_logs(T, D, qs)
+    thr = np.log(prune) if prune > 0 else None
+    Fx = np.full((R, T + 1), _NEG)  # Fx[:, s + 1] = F[s], Fx[:, 0] = F[-1] = 0
+    Fx[:, 0] = 0.0
+    Mx = Fx.copy()  # max-product twin
+    back = np.full((R, T), -2, dtype=np.int64)
+    death = np.full(T + 1, T - 1, dtype=np.int64)  # death[s + 1]: the last end t for which s is a candidate
+    ptr = np.zeros(T + 1, dtype=np.int64)
+    kept: list[np.ndarray] = []
+    alive = np.array([-1], dtype=np.int64)  # candidate previous ends
+    log_z = np.full(R, _NEG)
+    last_best = np.full(R, -2, dtype=np.int64)
+    n_kept = 0
+    for t in range(T):
+        mature = alive[alive <= t - D]
+        kept.append(mature)
+        n_kept += len(mature)
+        ptr[t + 1] = n_kept
+        if len(mature):
+            sc = score(mature + 1, t)[None, :]
+            base = sc + Fx[:, mature + 1]
+            if t < T - 1:
+                w = base + lp[:, t - mature]
+                Fx[:, t + 1] = _lse(w, axis=1)
+                wm = sc + Mx[:, mature + 1] + lp[:, t - mature]
+                j = np.argmax(wm, axis=1)
+                Mx[:, t + 1] = wm[np.arange(R), j]
+                back[:, t] = mature[j]
+            else:
+                w = base + ls[:, t - mature]
+                log_z = _lse(w, axis=1)
+                wm = sc + Mx[:, mature + 1] + ls[:, t - mature]
+                last_best = mature[np.argmax(wm, axis=1)]
+            if thr is not None and t < T - 1:
+                on = base + ls[:, t - mature]  # W_t(s): the current segment started after s
+                rel = on - np.max(on, axis=1, keepdims=True)
+                drop = np.all(~(rel >= thr), axis=0)  # below the threshold (or impossible) for every rate
+                if drop.any():
+                    death[mature[drop] + 1] = t
+                    alive = alive[~np.isin(alive, mature[drop])]
+        if t < T - 1:
+            alive = np.append(alive, t)
+    cand = np.concatenate(kept) if kept else np.zeros(0, dtype=np.int64)
+    map_ends = []
+    for r in range(R):
+        ends, t = [], int(last_best[r])
+        while t >= 0:
+            ends.append(t)
+            t = int(back[r, t])
+        map_ends.append(np.array(sorted(ends), dtype=int))
+    F = Fx[:, 1:].copy()
+    G = np.full((R, T), _NEG)
+    p_end = np.zeros((R, max(T - 1, 0)))
+    if backward:
+        G[:, T - 1] = 0.0
+        for t in range(T - 2, -1, -1):
+            hi = min(int(death[t + 1]), T - 1)
+            terms = []
+            u = np.arange(t + D, min(hi, T - 2) + 1)  # the next segment ends at u < T - 1 ...
+            if len(u):
+                terms.append(score(t + 1, u)[None, :] + lp[:, u - t] + G[:, u])
+            if hi >= T - 1 and T - 1 - t >= D:  # ... or it is the last one
+                terms.append(score(t + 1, np.array([T - 1]))[None, :] + ls[:, [T - 1 - t]])
+            if terms:
+                G[:, t] = _lse(np.concatenate(terms, axis=1), axis=1)
+        p_end = np.exp(np.clip(F[:, : T - 1] + G[:, : T - 1] - log_z[:, None], -700, 0))
+    if scalar:
+        return PartitionPosterior(F[0], G[0], float(log_z[0]), p_end[0], ptr, cand, death, map_ends)
+    return PartitionPosterior(F, G, log_z, p_end, ptr, cand, death, map_ends)
 
 
-def partition_sample(seg: np.ndarray, D: int, q: float, post: PartitionPosterior, rng: np.random.Generator) -> np.ndarray:
-    """One exact draw of the segment ends (0-based frames t after which a new segment starts), increasing."""
-    T = seg.shape[1]
-    lp, ls = _length_logs(T, D, q)
+def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.random.Generator) -> np.ndarray:
+    """One exact draw (of the kept segments' model) of the segment ends (0-based frames t after which a new segment
+    starts), increasing. ``post``: :func:`partition_posterior` for this q (``post.at(r)`` of a grid)."""
+    score = _as_score(seg)
+    T = score.T
+    lp, ls = _length_logs(T, D, np.asarray(q))
+    lp, ls = lp[0], ls[0]
     Fx = np.concatenate([[0.0], post.F])
     ends = []
     t, last = T - 1, True
     while True:
-        s = np.arange(-1, t - D + 1)
+        s = post.cand[post.ptr[t] : post.ptr[t + 1]]
         if len(s) == 0:
             break
-        w = Fx[s + 1] + seg[s + 1, t] + (ls[t - s] if last else lp[t - s])
+        w = Fx[s + 1] + score(s + 1, t) + (ls[t - s] if last else lp[t - s])
         p = np.exp(w - w.max())
         p /= p.sum()
         s_draw = int(s[min(int((np.cumsum(p) < rng.random()).sum()), len(s) - 1)])
@@ -97,26 +202,6 @@ def partition_sample(seg: np.ndarray, D: int, q: float, post: PartitionPosterior
     return np.array(sorted(ends), dtype=int)
 
 
-def partition_map(seg: np.ndarray, D: int, q: float) -> np.ndarray:
+def partition_map(seg, D: int, q: float, prune: float = 0.0) -> np.ndarray:
     """The most probable segmentation's ends (max-product version of the forward recursion)."""
-    T = seg.shape[1]
-    lp, ls = _length_logs(T, D, q)
-    Fx = np.full(T + 1, _NEG)
-    Fx[0] = 0.0
-    back = np.full(T, -2, dtype=int)
-    for t in range(T - 1):
-        s = np.arange(-1, t - D + 1)
-        if len(s) == 0:
-            continue
-        w = Fx[s + 1] + seg[s + 1, t] + lp[t - s]
-        j = int(np.argmax(w))
-        Fx[t + 1], back[t] = w[j], s[j]
-    s = np.arange(-1, T - D)
-    if len(s) == 0:
-        return np.zeros(0, dtype=int)
-    w = Fx[s + 1] + seg[s + 1, T - 1] + ls[T - 1 - s]
-    ends, t = [], int(s[int(np.argmax(w))])
-    while t >= 0:
-        ends.append(t)
-        t = int(back[t])
-    return np.array(sorted(ends), dtype=int)
+    return partition_posterior(seg, D, q, prune=prune, backward=False).map_ends[0]
