@@ -112,3 +112,35 @@ def test_pruned_draws_follow_the_pruned_posterior_and_find_the_changes():
     # the clear changes are found
     big = [e for e in ends if abs(y[e - 5 : e + 1].mean() - y[e + 1 : e + 7].mean()) > 3]
     assert all(post.p_end[max(e - 3, 0) : e + 4].sum() > 0.5 for e in big)
+
+
+def test_negative_binomial_lengths_match_enumeration():
+    """Lengths L - D ~ NegBin(r, q) (the censored last segment P(L' >= L)): evidence, marginals and MAP against
+    every segmentation, and r = 1 is the geometric."""
+    from scipy.stats import nbinom
+
+    T, D, q, r = 8, 2, 0.3, 2.5
+    rng = np.random.default_rng(7)
+    seg = rng.normal(size=(T + 1, T)) * 2
+    out = []
+    for k in range(T):
+        for ends in itertools.combinations(range(T - 1), k):
+            lengths = np.diff([-1, *ends, T - 1])
+            if np.any(lengths < D):
+                continue
+            bounds = [-1, *ends, T - 1]
+            w = sum(seg[a + 1, b] for a, b in zip(bounds[:-1], bounds[1:]))
+            w += sum(nbinom.logpmf(L - D, r, q) for L in lengths[:-1]) + nbinom.logsf(lengths[-1] - D - 1, r, q)
+            out.append((w, ends))
+    w = np.array([o[0] for o in out])
+    log_z = np.log(np.exp(w - w.max()).sum()) + w.max()
+    post = partition_posterior(seg, D, q, shape=r)
+    assert post.log_z == pytest.approx(log_z, abs=1e-9)
+    p_end = np.zeros(T - 1)
+    for pi, (_, ends) in zip(np.exp(w - log_z), out):
+        p_end[list(ends)] += pi
+    np.testing.assert_allclose(post.p_end, p_end, atol=1e-9)
+    assert tuple(partition_map(seg, D, q, shape=r)) == tuple(out[int(np.argmax(w))][1])
+    one = partition_posterior(seg, D, np.array([q, q]), shape=np.array([1.0, 1.0 + 1e-12]))
+    assert one.log_z[0] == pytest.approx(one.log_z[1], abs=1e-6)
+    assert one.log_z[0] == pytest.approx(partition_posterior(seg, D, q).log_z, abs=1e-12)

@@ -41,6 +41,9 @@ from tscdl_bayes.states import StateSpace
 __all__ = ["ContextSegments"]
 
 
+_SHAPES = (1.0, 2.0, 4.0, 8.0)  # the grid of length shapes when ``duration_shape`` = 0
+
+
 def _path_of(ends: np.ndarray, T: int) -> np.ndarray:
     """The segment index of each frame, given the increasing frames after which a new segment starts."""
     step = np.zeros(T, dtype=np.int64)
@@ -73,6 +76,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
         "prune": Float(ge=0, lt=1),
+        "duration_shape": Float(ge=0),
     }
 
     def __init__(
@@ -88,6 +92,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         block: int = 0,
         between_floor: float = 0.05,
         prune: float = 1e-12,
+        duration_shape: float = 1.0,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
@@ -103,6 +108,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.block = block
         self.between_floor = between_floor
         self.prune = prune
+        self.duration_shape = duration_shape
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
         self.progress = progress
@@ -144,10 +150,14 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         b = edges[1] - edges[0] if len(edges) > 1 else 1
         return edges, max(1, int(np.ceil(self.duration_ / b)))
 
-    def _block_rate(self, q, T: int):
+    def _block_params(self, T: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each grid entry's length law in blocks: (rate, negative-binomial shape). The geometric rate q per frame
+        becomes 1 - (1 - q)^b per block of b frames; a shape r keeps that mean excess over the minimum duration."""
         edges = self._blocks(T)
         b = edges[1] - edges[0] if len(edges) > 1 else 1
-        return 1.0 - (1.0 - np.asarray(q, dtype=float)) ** b
+        q1 = 1.0 - (1.0 - self.rates_) ** b
+        r = self.shapes_
+        return np.where(r == 1.0, q1, r / (r + (1.0 - q1) / q1)), r
 
     def fit(self, space: StateSpace) -> "ContextSegments":
         start = time.perf_counter()
@@ -174,13 +184,17 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         Yw = self._whiten(Y)
         longest = max(len(y) for y in Yw)
         lo, hi = 2.0 * self.duration_, max(2.0 * self.duration_ + 1, float(longest))
-        means = np.geomspace(lo, hi, int(self.n_rates))
-        self.rates_ = 1.0 / np.maximum(means - self.duration_ + 1.0, 1.0)  # q with mean length D + (1 - q) / q
+        shapes = _SHAPES if self.duration_shape == 0 else (float(self.duration_shape),)
+        grid = np.geomspace(lo, hi, int(self.n_rates))
+        self.means_ = np.tile(grid, len(shapes))
+        self.shapes_ = np.repeat(np.asarray(shapes, dtype=float), len(grid))
+        self.rates_ = 1.0 / np.maximum(self.means_ - self.duration_ + 1.0, 1.0)  # q: mean length D + (1 - q) / q
         log_z = np.zeros(len(self.rates_))
         for y in Yw:
             _, Db = self._grid(len(y))
-            log_z += partition_posterior(self._segment_table(y), Db, self._block_rate(self.rates_, len(y)),
-                                         prune=self.prune, backward=False).log_z
+            qb, rb = self._block_params(len(y))
+            log_z += partition_posterior(self._segment_table(y), Db, qb, prune=self.prune, backward=False,
+                                         shape=rb).log_z
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
         self.diagnostics_ = {
@@ -190,8 +204,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             "power": float(self.power_),
             "frame_power": float(self.frame_power_),
             "statistics_dims": int(self.axes_.shape[1]),
-            "mean_segment_length": float(((means) * self.rate_weights_).sum()),
-            "rate_posterior": {f"{m:.0f}": float(p) for m, p in zip(means, self.rate_weights_)},
+            "mean_segment_length": float((self.means_ * self.rate_weights_).sum()),
+            "rate_posterior": {(f"{m:.0f}" if len(shapes) == 1 else f"{m:.0f} r={r:g}"): float(p)
+                               for m, r, p in zip(self.means_, self.shapes_, self.rate_weights_)},
             "converged": True,
             "seconds": time.perf_counter() - start,
         }
@@ -211,30 +226,33 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return np.asarray(idx, dtype=int)
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
-        q = self.rates_[self._draw_rates(n_draws, seed)]
-        return {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
+        idx = self._draw_rates(n_draws, seed)
+        q = self.rates_[idx]
+        out = {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
+        if len(np.unique(self.shapes_)) > 1:
+            out["duration_shape"] = (self.shapes_[idx], ())
+        return out
 
     # -- the posterior ------------------------------------------------------------------------------------------------
-    def _segment_frames(self, x: np.ndarray, path: np.ndarray):
+    def _segment_frames(self, x: np.ndarray, path: np.ndarray, sums: tuple[np.ndarray, np.ndarray]):
         """The split score of the refinement, (k, j, taus) -> sum_{t <= tau} l_k(t) - l_j(t) up to a constant, with
-        l_k the single-frame log-likelihood under segment k's own Gaussian; evaluated on the frames near the change
-        only, so that a draw costs O(T), not O(T x segments)."""
+        l_k the single-frame log-likelihood under segment k's own Gaussian (its frames' mean and covariance, from
+        the cumulative sums ``sums`` of x and x x^T); evaluated on the frames near the change only, so that a draw
+        costs O(T), not O(T x segments)."""
         d = x.shape[1]
+        S1, S2 = sums
         starts = np.concatenate([[0], np.flatnonzero(path[:-1] != path[1:]) + 1, [len(path)]])
-        gauss = {}
-
-        def params(k):
-            if k not in gauss:
-                xs = x[starts[k] : starts[k + 1]]
-                cov = np.cov(xs, rowvar=False).reshape(d, d) if len(xs) > 1 else np.zeros((d, d))
-                prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
-                gauss[k] = (xs.mean(0), prec, 0.5 * np.linalg.slogdet(prec)[1])
-            return gauss[k]
+        lo, hi = starts[:-1], starts[1:]
+        n = (hi - lo).astype(float)
+        mean = (S1[hi] - S1[lo]) / n[:, None]
+        scatter = (S2[hi] - S2[lo]) - n[:, None, None] * mean[:, :, None] * mean[:, None, :]
+        cov = np.where((n > 1)[:, None, None], scatter / np.maximum(n - 1, 1)[:, None, None], 0.0)
+        prec = np.linalg.inv(cov + self.frame_shrinkage * np.eye(d))
+        half_logdet = 0.5 * np.linalg.slogdet(prec)[1]
 
         def ll(k, xs):
-            mean, prec, half_logdet = params(k)
-            diff = xs - mean
-            return self.frame_power_ * (half_logdet - 0.5 * np.einsum("ni,ij,nj->n", diff, prec, diff))
+            diff = xs - mean[k]
+            return self.frame_power_ * (half_logdet[k] - 0.5 * np.einsum("ni,ij,nj->n", diff, prec[k], diff))
 
         def score(k, j, taus):
             xs = x[taus[0] : taus[-1] + 1]
@@ -256,18 +274,21 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             T = len(y)
             seg = self._segment_table(y)
             edges, Db = self._grid(T)
-            rates = self._block_rate(self.rates_, T)
-            post = partition_posterior(seg, Db, rates, prune=self.prune)
+            rates, shapes = self._block_params(T)
+            post = partition_posterior(seg, Db, rates, prune=self.prune, shape=shapes)
             paths = np.zeros((S, T), dtype=np.int64)
             p_acc = np.zeros(T)
             x = space.states[i]
+            sums = (np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)]),
+                    np.concatenate([np.zeros((1, x.shape[1], x.shape[1])),
+                                    np.cumsum(x[:, :, None] * x[:, None, :], axis=0)]))
             for s in range(S):
                 rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
                 r = int(rate_idx[s])
-                ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng) + 1] - 1
+                ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng, shapes[r]) + 1] - 1
                 path = _path_of(ends, T)
                 if len(ends):
-                    path = self._refine(path, self._segment_frames(x, path), rng, p_acc)
+                    path = self._refine(path, self._segment_frames(x, path, sums), rng, p_acc)
                 paths[s] = path
             frames.append(np.arange(T))
             out_paths.append(paths)

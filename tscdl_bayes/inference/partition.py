@@ -78,35 +78,49 @@ class PartitionPosterior(NamedTuple):
     cand: np.ndarray
     death: np.ndarray
     map_ends: list
+    lp: np.ndarray | None = None
+    ls: np.ndarray | None = None
 
     def at(self, r: int) -> "PartitionPosterior":
         """The posterior of rate r of a grid."""
         if np.ndim(self.log_z) == 0:
             return self
         return PartitionPosterior(self.F[r], self.G[r], float(self.log_z[r]), self.p_end[r], self.ptr, self.cand,
-                                  self.death, [self.map_ends[r]])
+                                  self.death, [self.map_ends[r]], self.lp[r : r + 1], self.ls[r : r + 1])
 
 
-def _length_logs(T: int, D: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """log P(L) and log P(L' >= L) for L = 0..T (-inf below D), one row per rate: (R, T + 1) each."""
+def _length_logs(T: int, D: int, q: np.ndarray, shape=None) -> tuple[np.ndarray, np.ndarray]:
+    """log P(L) and log P(L' >= L) for L = 0..T (-inf below D), one row per rate: (R, T + 1) each. L - D is
+    geometric(q), or negative binomial with ``shape`` r (one per rate; r = 1 is the geometric): P(L - D = k) =
+    C(k + r - 1, k) q^r (1 - q)^k."""
     L = np.arange(T + 1)[None, :]
     q = np.asarray(q, dtype=float).reshape(-1, 1)
-    tail = (L - D) * np.log1p(-q)
-    lp = np.where(L >= D, np.log(q) + tail, _NEG)
-    ls = np.where(L >= D, tail, _NEG)
-    return lp, ls
+    r = np.ones_like(q) if shape is None else np.broadcast_to(np.asarray(shape, dtype=float).reshape(-1, 1), q.shape)
+    if np.all(r == 1.0):
+        tail = (L - D) * np.log1p(-q)
+        lp = np.where(L >= D, np.log(q) + tail, _NEG)
+        ls = np.where(L >= D, tail, _NEG)
+        return lp, ls
+    from scipy.special import gammaln
+    from scipy.stats import nbinom
+
+    k = np.maximum(L - D, 0).astype(float)
+    lp = gammaln(k + r) - gammaln(r) - gammaln(k + 1) + r * np.log(q) + k * np.log1p(-q)
+    ls = nbinom.logsf(k - 1, r, q)
+    return np.where(L >= D, lp, _NEG), np.where(L >= D, ls, _NEG)
 
 
-def partition_posterior(seg, D: int, q, prune: float = 0.0, backward: bool = True) -> PartitionPosterior:
+def partition_posterior(seg, D: int, q, prune: float = 0.0, backward: bool = True, shape=None) -> PartitionPosterior:
     """The posterior for a rate q (a float) or for each rate of a grid (an array: outputs get a leading axis), the
     kept segments shared by all rates. ``prune``: the relative weight below which a change candidate is dropped
-    (module docstring; 0 = exact). ``backward=False`` skips G and the marginals (the evidence and MAP only)."""
+    (module docstring; 0 = exact). ``backward=False`` skips G and the marginals (the evidence and MAP only).
+    ``shape``: the negative-binomial shape of the lengths, one per rate (None: geometric)."""
     score = _as_score(seg)
     T = score.T
     scalar = np.ndim(q) == 0
     qs = np.atleast_1d(np.asarray(q, dtype=float))
     R = len(qs)
-    lp, ls = _length_logs(T, D, qs)
+    lp, ls = _length_logs(T, D, qs, None if shape is None else np.broadcast_to(np.asarray(shape, float), qs.shape))
     thr = np.log(prune) if prune > 0 else None
     Fx = np.full((R, T + 1), _NEG)  # Fx[:, s + 1] = F[s], Fx[:, 0] = F[-1] = 0
     Fx[:, 0] = 0.0
@@ -173,16 +187,17 @@ def partition_posterior(seg, D: int, q, prune: float = 0.0, backward: bool = Tru
                 G[:, t] = _lse(np.concatenate(terms, axis=1), axis=1)
         p_end = np.exp(np.clip(F[:, : T - 1] + G[:, : T - 1] - log_z[:, None], -700, 0))
     if scalar:
-        return PartitionPosterior(F[0], G[0], float(log_z[0]), p_end[0], ptr, cand, death, map_ends)
-    return PartitionPosterior(F, G, log_z, p_end, ptr, cand, death, map_ends)
+        return PartitionPosterior(F[0], G[0], float(log_z[0]), p_end[0], ptr, cand, death, map_ends, lp, ls)
+    return PartitionPosterior(F, G, log_z, p_end, ptr, cand, death, map_ends, lp, ls)
 
 
-def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.random.Generator) -> np.ndarray:
+def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.random.Generator,
+                     shape: float | None = None) -> np.ndarray:
     """One exact draw (of the kept segments' model) of the segment ends (0-based frames t after which a new segment
     starts), increasing. ``post``: :func:`partition_posterior` for this q (``post.at(r)`` of a grid)."""
     score = _as_score(seg)
     T = score.T
-    lp, ls = _length_logs(T, D, np.asarray(q))
+    lp, ls = (post.lp, post.ls) if post.lp is not None else _length_logs(T, D, np.asarray(q), shape)
     lp, ls = lp[0], ls[0]
     Fx = np.concatenate([[0.0], post.F])
     ends = []
@@ -202,6 +217,6 @@ def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.ra
     return np.array(sorted(ends), dtype=int)
 
 
-def partition_map(seg, D: int, q: float, prune: float = 0.0) -> np.ndarray:
+def partition_map(seg, D: int, q: float, prune: float = 0.0, shape: float | None = None) -> np.ndarray:
     """The most probable segmentation's ends (max-product version of the forward recursion)."""
-    return partition_posterior(seg, D, q, prune=prune, backward=False).map_ends[0]
+    return partition_posterior(seg, D, q, prune=prune, backward=False, shape=shape).map_ends[0]
