@@ -10,17 +10,19 @@ transition-state stage (the paper's Section III-B), which is where TSC shares in
 Model, per demo, in statistics whitened by their within-segment covariance and rotated so that the prior
 covariance of segment means is diagonal (both estimated from all demos)::
 
-    segment lengths     L ~ q (1 - q)^(L - D), L >= D (``min_duration``, default twice the context width)
+    segment lengths     L - D ~ NegBin(r, q), L >= D (``min_duration``, default 3 context widths; r = 1 is
+                        the geometric q (1 - q)^(L - D); r > 1 makes lengths near the typical one likelier)
     segment means       mu ~ N(0, diag(s^2))                       (s^2: the between-segment variance)
     statistics          y(t) | mu ~ N(mu, I), likelihood raised to 1 / width (``power``)
 
-The power counts each frame once: neighbouring context windows share width - 1 frames. q has a uniform prior on a
-grid of mean segment lengths; its posterior pools all demos. Inference is exact (:mod:`tscdl_bayes.inference.
-partition`), up to pruning change candidates whose relative weight falls below ``prune`` (1e-12; the tests bound
-what it changes): P(a change after t | y), mixed over the q grid, and joint draws (q_s, then a segmentation). Each
-change of a draw is then placed on its frame by the single frames x(t) of the two segments it separates (Gaussians of
-each segment's own frames; the exact local posterior of the split, as in ``ContextStatistics._refine``), and P(change
-after t) is that local posterior averaged over the draws.
+The power counts each frame once: neighbouring context windows share width - 1 frames. (q, r) has a uniform
+prior on a grid of mean segment lengths and shapes r (1, 2, 4, 8); its posterior pools all demos. Inference is
+exact (:mod:`tscdl_bayes.inference.partition`), up to pruning change candidates whose relative weight falls
+below ``prune`` (1e-12; the tests bound what it changes): P(a change after t | y), mixed over the (q, r) grid, and
+joint draws ((q, r)_s, then a segmentation). Each change of a draw is then placed on its frame by the single
+frames x(t) of the two segments it separates (Gaussians of each segment's own frames; the exact local posterior of
+the split, as in ``ContextStatistics._refine``), and P(change after t) is that local posterior averaged over the
+draws.
 
 Frame convention: a change after frame t has transition state x(t) (paper Section III-A); a path's "regime" is the
 index of the segment within its demo.
@@ -63,6 +65,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     block : changes are searched on edges this many frames apart (0: a quarter of the context width), then placed
         on their frame
     between_floor : smallest between-segment variance of a whitened statistic
+    duration_shape : the segment length is D + a negative binomial of this shape r (1: geometric); 0: a grid of
+        shapes (1, 2, 4, 8) with a posterior beside the mean length's, pooled over the demos
     prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
@@ -92,7 +96,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         block: int = 0,
         between_floor: float = 0.05,
         prune: float = 1e-12,
-        duration_shape: float = 1.0,
+        duration_shape: float = 0.0,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
