@@ -4,12 +4,12 @@
    transition-state stage) of ``tscdl-point``, ``activity`` and ``activity-hsmm``, measured in this run, and each
    one's ratio to the point estimate.
 2. Frames: one demo made of the smartwatch recordings (``benchmarks/_real_data.py``; ``make bench`` installs them)
-   cut to T frames, T doubling; seconds of the change-point fit and of 100 posterior draws, milliseconds per
+   cut to T frames, T doubling, at one context width; seconds of the change-point fit and of 100 posterior draws, milliseconds per
    frame, and the log-log slope of seconds on frames (1 = linear). ``activity-hsmm``'s semi-Markov chain is linear
    in frames; ``activity``'s product-partition recursion prunes change candidates (Fearnhead & Liu 2007), which
    makes it linear too; its exact recursion (``--exact-up-to``) is quadratic in the block edges.
 
-    python benchmarks/activity_scale.py [--frames 1000,2000,...,32000] [--exact-up-to 4000] [--no-synthetic]
+    python benchmarks/activity_scale.py [--frames 1000,2000,...,32000] [--exact-up-to 8000] [--hsmm-up-to 2000] [--no-synthetic]
 """
 
 from __future__ import annotations
@@ -49,19 +49,26 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
     parts = _watch_demos(subjects=range(1, 11), sides=(0, 1), order=tuple(WATCH_EXERCISES), seconds=None,
                          rate_hz=10.0)
     x = np.concatenate([d.kinematics for d in parts])
-    print(f"\nframes (one demo of smartwatch recordings, up to {len(x)} frames): change-point fit + 100 draws")
+    from tscdl_bayes.context import context_width
+
+    # one context width for every T (the one the preset reads off the whole recording), so that the block edges
+    # per frame do not change with T
+    width = context_width([(x - x.mean(0)) / x.std(0)], 0, 1.5)
+    print(f"\nframes (one demo of smartwatch recordings, up to {len(x)} frames, context width {width} frames): "
+          "change-point fit + 100 draws")
     print(f"  {'model':22s} {'T':>6s} {'fit s':>7s} {'draws s':>8s} {'ms/frame':>9s}")
-    runs = [("activity", {}, max(frames)), ("activity", {"changepoints.prune": 0.0}, exact_up_to),
-            ("activity-hsmm", {}, hsmm_up_to)]
+    fixed = {"changepoints.context": int(width)}
+    runs = [("activity", fixed, max(frames)), ("activity", {**fixed, "changepoints.prune": 0.0}, exact_up_to),
+            ("activity-hsmm", fixed, hsmm_up_to)]
     for name, over, up_to in runs:
-        label = name + (" (exact)" if over else "")
-        ts, secs = [], []
+        label = name + (" (exact)" if "changepoints.prune" in over else "")
+        ts, secs, fits = [], [], []
         for T in frames:
             if T > len(x) or T > up_to:
                 break
             demo = DemoSet([Demonstration(id="d1", kinematics=x[:T], columns=parts[0].columns)])
             space = build_states(demo, "K")
-            preset = load_model(name).with_overrides(over) if over else load_model(name)
+            preset = load_model(name).with_overrides(over)
             model = preset.build(random_state=0).changepoints
             t0 = time.perf_counter()
             model.fit(space)
@@ -70,20 +77,23 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
             t2 = time.perf_counter()
             ts.append(T)
             secs.append(t2 - t0)
+            fits.append(t1 - t0)
             print(f"  {label:22s} {T:6d} {t1 - t0:7.2f} {t2 - t1:8.2f} {1e3 * (t2 - t0) / T:9.3f}", flush=True)
         if len(ts) >= 2:
             slope = np.polyfit(np.log(ts), np.log(secs), 1)[0]
             half = len(ts) // 2
             tail = np.polyfit(np.log(ts[half:]), np.log(secs[half:]), 1)[0] if len(ts) - half >= 2 else slope
-            print(f"  {label:22s} log-log slope of seconds on frames: {slope:.2f} (largest half of T: {tail:.2f})")
+            fit_slope = np.polyfit(np.log(ts), np.log(fits), 1)[0]
+            print(f"  {label:22s} log-log slope of seconds on frames: {slope:.2f} (largest half of T: {tail:.2f}; "
+                  f"the fit alone: {fit_slope:.2f})")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", default="1000,2000,4000,8000,16000,32000")
-    ap.add_argument("--exact-up-to", type=int, default=4000,
+    ap.add_argument("--exact-up-to", type=int, default=8000,
                     help="also time activity's exact recursion (changepoints.prune = 0) up to this many frames")
-    ap.add_argument("--hsmm-up-to", type=int, default=4000, help="time activity-hsmm up to this many frames")
+    ap.add_argument("--hsmm-up-to", type=int, default=2000, help="time activity-hsmm up to this many frames")
     ap.add_argument("--no-synthetic", action="store_true")
     ap.add_argument("--demos", type=int, default=16)
     args = ap.parse_args(argv)
