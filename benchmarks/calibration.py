@@ -271,11 +271,12 @@ def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     """One SBC replicate of ``activity``'s change-point posterior (``inference.partition``), on its own prior.
 
     The model's generative part is over the (whitened) context statistics, not over raw frames, so the replicate
-    draws statistics: segment lengths D + Geometric(q), q from the model's grid; each segment's mean from
-    N(0, diag(s^2)); frames N(mean, I) (power 1: the statistics are drawn independent, so nothing is counted
-    twice). The fitted pieces the model would estimate from data (rate grid, between-segment variance, minimum
-    duration, block of one frame) are set to the prior's, so the test is of the exact recursion and its draws."""
-    from tscdl_bayes.changepoints.segments import ContextSegments
+    draws statistics: (rate q, shape r) uniform on the model's grid, segment lengths D + NegBin(r, q), each
+    segment's mean from N(0, diag(s^2)), frames N(mean, I) (power 1: the statistics are drawn independent, so
+    nothing is counted twice). The pieces the model would estimate from data (the grids, the between-segment
+    variance, the minimum duration; a block of one frame) are set to the prior's, and the recursion prunes as the
+    preset does, so the test is of the recursion the model ships and of its draws."""
+    from tscdl_bayes.changepoints.segments import _SHAPES, ContextSegments
     from tscdl_bayes.inference.partition import partition_posterior, partition_sample
 
     rng = np.random.default_rng([15, rep])
@@ -284,11 +285,12 @@ def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     m.width_, m.power_, m.duration_ = 4, 1.0, D
     m.between_ = np.full(p, 4.0)
     means = np.geomspace(2.0 * D, float(n_frames), 8)
-    rates = 1.0 / (means - D + 1.0)
-    q = rates[rng.integers(len(rates))]
+    qs, rs = np.meshgrid(1.0 / (means - D + 1.0), np.asarray(_SHAPES, dtype=float), indexing="ij")
+    qs, rs = qs.ravel(), rs.ravel()
+    j = rng.integers(len(qs))
     ends, t = [], -1
     while True:
-        t += D + rng.geometric(q) - 1
+        t += D + int(rng.negative_binomial(rs[j], qs[j]))
         if t >= n_frames - 1:
             break
         ends.append(t)
@@ -296,18 +298,15 @@ def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     for a, b in zip([-1] + ends, ends + [n_frames - 1]):
         y[a + 1:b + 1] = rng.normal(0.0, np.sqrt(m.between_)) + rng.normal(0.0, 1.0, size=(b - a, p))
     seg = m._segment_table(y)
-    # the posterior over q on the same grid (uniform prior), then S joint draws (q_s, segmentation)
-    posts = [partition_posterior(seg, D, qq) for qq in rates]
-    lz = np.array([pp.log_z for pp in posts])
-    w = np.exp(lz - lz.max())
+    post = partition_posterior(seg, D, qs, prune=m.prune, shape=rs)
+    w = np.exp(post.log_z - post.log_z.max())
     w /= w.sum()
     sims = []
-    for s in range(n_draws):
-        r = rng.choice(len(rates), p=w)
-        e = partition_sample(seg, D, rates[r], posts[r], rng)
+    for _ in range(n_draws):
+        i = rng.choice(len(qs), p=w)
+        e = partition_sample(seg, D, qs[i], post.at(i), rng, shape=rs[i])
         sims.append(int(e[0]) + 1 if len(e) else n_frames)
-    true = ends[0] + 1 if ends else n_frames
-    return _rank(rng, np.array(sims), true)
+    return _rank(rng, np.array(sims), ends[0] + 1 if ends else n_frames)
 
 
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
