@@ -117,6 +117,45 @@ def test_sequential_and_joint_kalman_updates_agree():
         assert torch.allclose(a, b, atol=1e-10)
 
 
+def test_the_fast_imm_filter_is_the_direct_one_to_round_off():
+    """imm_filter (moment vectors, batch last, mixing by one shared K x K product) against the per-regime
+    _imm_filter_direct it replaced in the SVI: same emissions, log marginals and gradients, with padding, time blocks
+    (count_from, one start distribution per block), a batch of globals and a learned emission C, d."""
+    from tscdl_bayes.changepoints.slds.inference import _imm_filter_direct
+
+    g = torch.Generator().manual_seed(3)
+    D, T, K, m = 7, 9, 3, 2
+    for n, lead in ((2, ()), (2, (2,)), (3, ())):
+        A = (torch.eye(m, dtype=DT) + 0.1 * torch.randn(lead + (K, m, m), generator=g, dtype=DT)).requires_grad_()
+        b = (0.3 * torch.randn(lead + (K, m), generator=g, dtype=DT)).requires_grad_()
+        L = 0.3 * torch.randn(lead + (K, m, m), generator=g, dtype=DT)
+        Q = (L @ L.transpose(-1, -2) + 0.05 * torch.eye(m, dtype=DT)).requires_grad_()
+        R = (0.05 + 0.1 * torch.rand(lead + (n,), generator=g, dtype=DT)).requires_grad_()
+        C = d = None
+        if n != m:
+            C = torch.randn(n, m, generator=g, dtype=DT).requires_grad_()
+            d = torch.randn(n, generator=g, dtype=DT).requires_grad_()
+        log_first = torch.randn(lead + (D, K), generator=g, dtype=DT)
+        P = torch.rand(K, K, generator=g, dtype=DT) + 3.0 * torch.eye(K, dtype=DT)
+        y = torch.cumsum(0.3 * torch.randn(D, T, n, generator=g, dtype=DT), 1)
+        mask = torch.ones(D, T, dtype=torch.bool)
+        mask[1, 5:] = False
+        mask[4, 2:] = False
+        count_from = torch.tensor([0, 2, 0, 3, 1, 0, 2])
+        leaves = [A, b, Q, R] + ([] if C is None else [C, d])
+        out = []
+        for fn in (imm_filter, _imm_filter_direct):
+            f = fn(y, mask, log_first, P.log(), A, b, Q, R, C, d, first_per_demo=True, count_from=count_from)
+            grads = list(torch.autograd.grad(f.log_marginal.sum() + (f.emissions * 0.1).sum(), leaves))
+            out.append((f, grads))
+        (fast, g_fast), (direct, g_direct) = out
+        assert torch.allclose(fast.emissions, direct.emissions, atol=1e-11)
+        assert torch.allclose(fast.log_marginal, direct.log_marginal, atol=1e-11)
+        g_fast[2], g_direct[2] = [0.5 * (q + q.transpose(-1, -2)) for q in (g_fast[2], g_direct[2])]  # Q is symmetric:
+        for a, c in zip(g_fast, g_direct):  # only its gradient's symmetric part reaches the parameters
+            assert torch.allclose(a, c, atol=1e-9, rtol=1e-9)
+
+
 def test_gpb2_and_imm_against_brute_force_on_tiny_problems():
     """K = 2-3, T = 8, data from the model: the moment-matched filters' log p(y) and regime marginals against the
     exact sums over all K^(T-1) paths. Stated tolerances (measured: GPB2 log p(y) within 0.012 nats, mean max-abs

@@ -125,9 +125,9 @@ def _predict(mean, cov, A, b, Q):
     return mean, cov
 
 
-def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None, *,
-               first_per_demo: bool = False, count_from: torch.Tensor | None = None) -> IMMFilter:
-    """Moment-matched (IMM) forward filter over regimes; see the module docstring.
+def _imm_filter_direct(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None, *,
+                       first_per_demo: bool = False, count_from: torch.Tensor | None = None) -> IMMFilter:
+    """:func:`imm_filter` written directly: per-regime m x m products, the batch first (wide states take it).
 
     y (D, T, n) observations; mask (D, T) bool or None; log_first (..., K) log p(z_0); log_trans (..., K, K)
     log p(z_{t+1} = j | z_t = i) at [i, j] (rows normalised here); A (..., K, m, m); b (..., K, m); Q (..., K, m, m);
@@ -199,6 +199,161 @@ def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mea
     else:
         table = torch.zeros(lead + (D, 0, K), dtype=dt)
     return IMMFilter(table, total, log_y0)
+
+
+_MOMENT_MAX = 8  # the moment-space filter for latent and observed dimensions up to this; the direct one above
+
+
+def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None, *,
+               first_per_demo: bool = False, count_from: torch.Tensor | None = None) -> IMMFilter:
+    """Moment-matched (IMM) forward filter over regimes; see the module docstring.
+
+    y (D, T, n) observations; mask (D, T) bool or None; log_first (..., K) log p(z_0); log_trans (..., K, K)
+    log p(z_{t+1} = j | z_t = i) at [i, j] (rows normalised here); A (..., K, m, m); b (..., K, m); Q (..., K, m, m);
+    R (..., n) observation noise variances; C (..., n, m) or None (identity, m = n); d (..., n) or None;
+    s0_mean (..., m) and s0_cov (..., m, m) the prior of s(0) (default N(0, I)).
+    ``first_per_demo``: log_first is (..., D, K), one start distribution per sequence. ``count_from`` (D,) int:
+    frames before it only condition the filter, and ``log_marginal`` is log p(y(c..T-1) | y(0..c-1)) (time blocks
+    with a burn-in, :meth:`SLDS._model`).
+
+    This is the SVI's inner loop, so it is written for few, large tensor operations (the same filter as
+    :func:`_imm_filter_direct`, to round-off; ``tests/changepoints/test_slds.py`` compares them):
+
+    * every regime's Gaussian is carried as its moment vector u = (E s, vec E ss') (length a = m + m^2), in which
+      mixing the K Gaussians is a weighted average and the prediction an affine map per regime
+      (:func:`_moment_map`): a step's mix-then-predict is two matrix products, (K x K) per demo and (a x a) per
+      regime, instead of per-regime m x m products;
+    * the batch (regimes x demos) is the *last*, contiguous axis and the m x m structure the leading one, so every
+      elementwise operation of the measurement update (n scalar updates, each a rank-one downdate, exact for
+      diagonal R) runs along long contiguous rows instead of broadcasting over axes of length m;
+    * steps where every demo is live and counted skip the masking.
+
+    Latent or observed dimensions above 8 take :func:`_imm_filter_direct` (the moment vector grows as m^2).
+    """
+    D, T, n = y.shape
+    K, m = A.shape[-3], A.shape[-1]
+    if m > _MOMENT_MAX or n > _MOMENT_MAX:
+        return _imm_filter_direct(y, mask, log_first, log_trans, A, b, Q, R, C, d, s0_mean, s0_cov,
+                                  first_per_demo=first_per_demo, count_from=count_from)
+    first_lead = log_first.shape[:-2] if first_per_demo else log_first.shape[:-1]
+    lead = torch.broadcast_shapes(first_lead, log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
+    dt = A.dtype
+    y = y.to(dt)
+    if mask is None:
+        mask = torch.ones(D, T, dtype=torch.bool)
+    if s0_mean is None:
+        s0_mean = torch.zeros(m, dtype=dt)
+    if s0_cov is None:
+        s0_cov = torch.eye(m, dtype=dt)
+    log_first = log_first - log_first.logsumexp(-1, keepdim=True)
+    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    G, h = _moment_map(A, b, Q)  # (..., K, a, a), (..., K, a)
+    h = h.unsqueeze(-1)  # (..., K, a, 1): over demos
+    # batch-last views: R (..., 1, n, 1) over (K, n, D); C (..., 1, n, m, 1); d (..., 1, n, 1); y(t) (n, D)
+    R_ = R.unsqueeze(-2).unsqueeze(-1)
+    C_ = None if C is None else C.unsqueeze(-3).unsqueeze(-1)
+    d_ = None if d is None else d.unsqueeze(-2).unsqueeze(-1)
+    y_t = y.permute(1, 2, 0)  # (T, n, D)
+    # frame 0: s(0) | y(0), one Gaussian for every regime
+    mean0 = s0_mean.expand(lead + (D, m))
+    cov0 = s0_cov.expand(lead + (D, m, m))
+    mean, cov, log_y0 = kalman_update(
+        mean0, cov0, y[:, 0], None if C is None else C.unsqueeze(-3), None if d is None else d.unsqueeze(-2),
+        R.unsqueeze(-2),
+    )
+    second = cov + mean.unsqueeze(-1) * mean.unsqueeze(-2)
+    u = torch.cat([mean, second.flatten(-2)], dim=-1).transpose(-1, -2)  # (..., a, D)
+    u = u.unsqueeze(-3).expand(lead + (K, m + m * m, D))
+    # the regime weights batch-last too: log p(z_0) (..., K, D)
+    lf = (log_first.transpose(-1, -2) if first_per_demo else log_first.unsqueeze(-1)).expand(lead + (K, D))
+    Pt = log_trans.exp().transpose(-1, -2)  # (..., k, i) = P[i, k]
+    a = m + m * m
+    logw = None  # log p(z_{t-1} = k | y(0..t)), (..., K, D); undefined before the first step
+    counted = mask if count_from is None else mask & (torch.arange(T).unsqueeze(0) >= count_from.unsqueeze(-1))
+    all_live, all_counted = mask.all(0).tolist(), counted.all(0).tolist()
+    total = log_y0 if all_counted[0] else torch.where(counted[:, 0], log_y0, torch.zeros_like(log_y0))
+    emissions = []
+    for t in range(T - 1):
+        if logw is None:
+            log_pred, mixed = lf, u
+        else:
+            # p(z_t = k | y(0..t)) = sum_i w_i P[i, k] and the mixture of the K Gaussians into each k, weights
+            # w_i P[i, k] / that: both are products with the one K x K matrix P', shared by every demo
+            top = logw.amax(-2, keepdim=True)  # (..., 1, D)
+            w = (logw - top).exp()  # (..., K, D), largest 1
+            pred_w = Pt @ w  # (..., k, D), at least min_k P[argmax w, k]
+            log_pred = pred_w.log() + top
+            mixed = (Pt @ (w.unsqueeze(-2) * u).flatten(-2)).unflatten(-1, (a, D)) / pred_w.unsqueeze(-2)
+        pred = G @ mixed + h  # (..., K, a, D)
+        p_mean = pred[..., :m, :]
+        p_cov = pred[..., m:, :].unflatten(-2, (m, m)) - p_mean.unsqueeze(-2) * p_mean.unsqueeze(-3)
+        new_mean, new_cov, e = _batch_last_update(p_mean, p_cov, y_t[t + 1], C_, d_, R_)  # e (..., K, D)
+        step = (log_pred + e).logsumexp(-2)  # (..., D)
+        new_logw = log_pred + e - step.unsqueeze(-2)
+        second = new_cov + new_mean.unsqueeze(-2) * new_mean.unsqueeze(-3)
+        new_u = torch.cat([new_mean, second.flatten(-3, -2)], dim=-2)
+        if all_live[t + 1]:
+            u, logw = new_u, new_logw
+        else:
+            live = mask[:, t + 1]
+            e = torch.where(live, e, torch.zeros_like(e))
+            u = torch.where(live, new_u, u)
+            logw = new_logw if logw is None else torch.where(live, new_logw, logw)
+        total = total + (step if all_counted[t + 1] else torch.where(counted[:, t + 1], step, torch.zeros_like(step)))
+        emissions.append(e)
+    if emissions:
+        table = torch.stack(emissions, dim=-1).movedim(-3, -1)  # (..., K, D, T-1) -> (..., D, T-1, K)
+    else:
+        table = torch.zeros(lead + (D, 0, K), dtype=dt)
+    return IMMFilter(table, total, log_y0)
+
+
+def _moment_map(A, b, Q):
+    """The prediction s' = A s + b + w, w ~ N(0, Q), as one affine map per regime on the moment vector
+    u(s) = (E s, vec E ss') of length a = m + m^2 (row-major vec)::
+
+        E s'         = A E s + b
+        vec E s's'^T = (A kron A) vec E ss' + (A kron b + b kron A) E s + vec(b b' + Q)
+
+    Returns (G (..., K, a, a), h (..., K, a)) with u(s') = G u(s) + h.
+    """
+    m = A.shape[-1]
+    lead = A.shape[:-2]
+    AA = (A[..., :, None, :, None] * A[..., None, :, None, :]).reshape(lead + (m * m, m * m))
+    Ab = A[..., :, None, :] * b[..., None, :, None] + b[..., :, None, None] * A[..., None, :, :]  # [p, q, r]
+    top = torch.cat([A, A.new_zeros(lead + (m, m * m))], dim=-1)
+    bottom = torch.cat([Ab.reshape(lead + (m * m, m)), AA], dim=-1)
+    G = torch.cat([top, bottom], dim=-2)
+    h = torch.cat([b, (b[..., :, None] * b[..., None, :] + Q).reshape(lead + (m * m,))], dim=-1)
+    return G, h
+
+
+def _batch_last_update(mean, cov, y, C, d, R):
+    """:func:`kalman_update` with the batch last: mean (..., m, N), cov (..., m, m, N), y (n, N) (or broadcastable),
+    C (..., n, m, 1) or None (identity), d (..., n, 1) or None, R (..., n, 1). n scalar updates (exact for diagonal
+    R), each the rank-one downdate cov - g g' with g = cov c / sqrt(c' cov c + R_j), which keeps cov exactly
+    symmetric. Returns (mean, cov, log N(y; C mean + d, C cov C' + R)) with the last of shape (..., N)."""
+    n = y.shape[-2]
+    loglik = 0.0
+    for j in range(n):
+        if C is None:
+            Pc = cov[..., j, :]  # cov c for c = e_j: (..., m, N)
+            s = Pc[..., j, :] + R[..., j, :]
+            resid = y[..., j, :] - mean[..., j, :]
+        else:
+            c = C[..., j, :, :]  # (..., m, 1)
+            Pc = (cov * c.unsqueeze(-3)).sum(-2)
+            s = (c * Pc).sum(-2) + R[..., j, :]
+            resid = y[..., j, :] - (c * mean).sum(-2)
+        if d is not None:
+            resid = resid - d[..., j, :]
+        w = s.rsqrt()
+        g = Pc * w.unsqueeze(-2)
+        white = resid * w
+        mean = mean + g * white.unsqueeze(-2)
+        cov = cov - g.unsqueeze(-2) * g.unsqueeze(-3)
+        loglik = loglik + (w.log() - 0.5 * white * white)
+    return mean, cov, loglik - 0.5 * n * _LOG_2PI
 
 
 class GPB2Filter(NamedTuple):
