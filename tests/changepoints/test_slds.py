@@ -374,3 +374,34 @@ def test_a_low_dimensional_latent_state_for_wide_observations():
     assert g["emission"][0].shape == (3, 4, 2) and g["obs_noise_sd"][0].shape == (3, 4)
     with pytest.raises(ValueError, match="latent_dim"):
         SLDS(latent_dim=5, **FAST).fit(space)
+
+
+def test_exported_globals_are_the_draws_behind_the_paths(fitted):
+    """Joint draws (issue 12): draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
+    posterior() sampled path s from. The GPB2 chain rebuilt from the exported globals alone, sampled with the
+    posterior's own generator protocol, gives every draw's path, and so its transitions, back exactly."""
+    from tscdl_bayes.changepoints.slds.model import frames_of
+    from tscdl_bayes.inference.hmm import hmm_sample_paths
+
+    _, space, model = fitted
+    S, seed = 6, 3
+    post = model.posterior(space, n_draws=S, seed=seed)
+    g = model.global_draws(S, seed=seed)
+    exported = {"A": g["A"][0], "b": g["b"][0], "sd": g["noise_sd"][0], "P": g["transition"][0], "pi0": g["pi0"][0],
+                "r_sd": g["obs_noise_sd"][0]}
+    exported = {k: torch.as_tensor(v) for k, v in exported.items()}
+    rng = np.random.default_rng(seed)
+    model._draw_globals(S, rng)  # posterior() draws the globals first, then seeds its path generator
+    gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+    steps = Steps.of(space, torch.float64)
+    y, frame_mask = frames_of(steps.x_prev, steps.x_next, steps.mask)
+    init, trans, ll, _ = model._chain(exported, y, frame_mask)
+    paths = hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0]
+    for i, n in enumerate(steps.lengths):
+        np.testing.assert_array_equal(paths[:, i, :n].numpy(), post.paths[i])
+        for s in range(S):
+            mine = np.flatnonzero(paths[s, i, : n - 1].numpy() != paths[s, i, 1:n].numpy())
+            assert list(post.change_points(i, s)) == list(post.frames[i][mine])
+    # the draws differ from one another (the check is not about one repeated draw), and so do their paths' inputs
+    assert not np.allclose(g["A"][0][0], g["A"][0][1])
+    assert not np.allclose(g["obs_noise_sd"][0][0], g["obs_noise_sd"][0][1])
