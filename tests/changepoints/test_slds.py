@@ -405,38 +405,3 @@ def test_exported_globals_are_the_draws_behind_the_paths(fitted):
     # the draws differ from one another (the check is not about one repeated draw), and so do their paths' inputs
     assert not np.allclose(g["A"][0][0], g["A"][0][1])
     assert not np.allclose(g["obs_noise_sd"][0][0], g["obs_noise_sd"][0][1])
-
-
-def test_jumps_are_2k_regimes_that_fold_back():
-    """jump_prob > 0: the filters run on 2K regimes (k, jumped) with chain P[i, k] p(jumped). With a vanishing jump
-    sd both halves are the same regime, and the log marginal is the K-regime model's; with a real jump the evidence
-    changes. Row-normalised chain, and the expansion leaves A, b alone."""
-    prob = _problem(3, 0.3, 2)
-    pi0, P, A, b, Q, R = prob
-    y = _simulate(*prob, T=8, seed=7)
-    sd = Q.diagonal(dim1=-2, dim2=-1).sqrt()
-    model = SLDS(n_regimes=3, jump_prob=0.1, noise_floor=0.0, obs_noise_floor=0.0)
-    lf, lt, A2, b2, Q2 = model._jumps(first_step_logits(pi0, P), P.log(), A, b, Q, torch.full((2,), 0.5, dtype=DT))
-    assert lf.shape == (6,) and lt.shape == (6, 6) and torch.allclose(lt.logsumexp(-1), torch.zeros(6, dtype=DT))
-    assert torch.allclose(lf.exp().sum(), torch.tensor(1.0, dtype=DT))
-    assert torch.equal(A2[3:], A) and torch.equal(b2[3:], b) and torch.allclose(Q2[3:] - Q, 0.25 * torch.eye(2, dtype=DT))
-    for which in ("gpb2", "imm"):
-        plain = model._run_filter(which, y, None, pi0, P, A, b, sd, None, R.sqrt())
-        tiny = model._run_filter(which, y, None, pi0, P, A, b, sd, None, R.sqrt(), jump=torch.full((2,), 1e-9, dtype=DT))
-        big = model._run_filter(which, y, None, pi0, P, A, b, sd, None, R.sqrt(), jump=torch.full((2,), 0.5, dtype=DT))
-        assert float(tiny.log_marginal[0]) == pytest.approx(float(plain.log_marginal[0]), abs=1e-8)
-        assert abs(float(big.log_marginal[0] - plain.log_marginal[0])) > 1e-3
-
-
-def test_posterior_with_jumps_keeps_the_contract():
-    space = build_states(_noisy_task(2, seed=1).demos, "K")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        model = SLDS(random_state=0, jump_prob=0.05, **{**FAST, "num_steps": 60, "min_steps": 30}).fit(space)
-    post = model.posterior(space, n_draws=4, seed=0)
-    for i in range(len(space.states)):
-        assert post.paths[i].max() < FAST["n_regimes"] and post.map_path[i].max() < FAST["n_regimes"]
-        assert np.allclose(post.marginals[i].sum(1), 1.0)
-        assert np.all((post.p_transition[i] >= 0) & (post.p_transition[i] <= 1))
-    g = model.global_draws(3, seed=0)
-    assert g["jump_sd"][0].shape == (3, 2) and np.all(g["jump_sd"][0] > 0)

@@ -80,15 +80,7 @@ class SLDS(ARHMM):
         costs time linear in the frames. Each block's first regime is drawn from beta (the regimes' base weights),
         a demo's first block from pi0 P. 0: whole sequences
 
-    jump_prob, jump_scale : heavy-tailed process noise (off at 0): each step's noise is N(0, Q_k) or, with
-        probability ``jump_prob``, N(0, Q_k + diag(j^2)), j ~ LogNormal(log jump_scale, 1) per latent dimension and
-        shared by the regimes. The filters carry it as 2K regimes, (k, no jump) and (k, jump), whose chain is
-        P[i, k] (1 - jump_prob or jump_prob); the regime posterior sums the jump out. A step the regime's dynamics
-        cannot explain (a partial or a zero step where a robot lands on a target) then costs log(jump_prob), not a
-        quadratic penalty under a small Q_k that the filter can only pay by moving the change point.
-
-    Fitted attributes: as the AR-HMM's; ``params_`` also holds ``r_loc``/``r_scale`` (log sensor-noise sd) and,
-    with jumps, ``jump_loc``/``jump_scale`` (log jump sd).
+    Fitted attributes: as the AR-HMM's; ``params_`` also holds ``r_loc``/``r_scale`` (log sensor-noise sd).
     """
 
     name = "slds"
@@ -97,7 +89,6 @@ class SLDS(ARHMM):
         "obs_noise_scale": Float(gt=0), "obs_noise_spread": Float(gt=0), "obs_noise_floor": Float(ge=0),
         "s0_scale": Float(gt=0), "latent_dim": Int(lo=0), "emission_scale": Float(gt=0),
         "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0),
-        "jump_prob": Float(ge=0, lt=1), "jump_scale": Float(gt=0),
     }
 
     def __init__(
@@ -124,8 +115,6 @@ class SLDS(ARHMM):
         filter: str = "imm",
         svi_block: int = 10,
         svi_burn_in: int = 4,
-        jump_prob: float = 0.0,
-        jump_scale: float = 0.3,
         inference: str = "svi",
         num_steps: int = 1000,
         lr: float = 0.05,
@@ -160,8 +149,6 @@ class SLDS(ARHMM):
         self.filter = filter
         self.svi_block = svi_block
         self.svi_burn_in = svi_burn_in
-        self.jump_prob = jump_prob
-        self.jump_scale = jump_scale
 
     # -- the model --------------------------------------------------------------------------------------------------
     def _noise_cov(self, sd, W):
@@ -170,22 +157,7 @@ class SLDS(ARHMM):
             Q = Q + W @ W.transpose(-1, -2)
         return Q
 
-    def _jumps(self, log_first, log_trans, A, b, Q, jump):
-        """The regime chain and dynamics with the jump indicator folded in (``jump`` None: unchanged): regime
-        e = k + K * jumped of 2K, log_first (..., [D,] 2K), log_trans (..., 2K, 2K) [i', k'] = log P[i, k] +
-        log p(jumped'), A, b as regime k's, Q (..., 2K, m, m) = Q_k (+ diag(jump^2) when jumped)."""
-        if jump is None:
-            return log_first, log_trans, A, b, Q
-        dt = A.dtype
-        lj = torch.tensor([math.log1p(-self.jump_prob), math.log(self.jump_prob)], dtype=dt)
-        log_first = torch.cat([log_first + lj[0], log_first + lj[1]], dim=-1)
-        log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
-        log_trans = torch.cat([log_trans + lj[0], log_trans + lj[1]], dim=-1)
-        log_trans = torch.cat([log_trans, log_trans], dim=-2)
-        Qj = Q + torch.diag_embed(jump**2).unsqueeze(-3)
-        return log_first, log_trans, torch.cat([A, A], dim=-3), torch.cat([b, b], dim=-2), torch.cat([Q, Qj], dim=-3)
-
-    def _run_filter(self, which: str, y, frame_mask, pi0, P, A, b, sd, W, r, C=None, dvec=None, jump=None):
+    def _run_filter(self, which: str, y, frame_mask, pi0, P, A, b, sd, W, r, C=None, dvec=None):
         if which not in _FILTERS:
             raise OptionError("filter", which, f"one of {', '.join(_FILTERS)}", type(self).__name__)
         m = A.shape[-1]
@@ -195,8 +167,8 @@ class SLDS(ARHMM):
             s0_cov=self.s0_scale**2 * torch.eye(m, dtype=A.dtype),
         )
         run = gpb2_filter if which == "gpb2" else imm_filter
-        lf, lt, A, b, Q = self._jumps(first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), jump)
-        return run(y, frame_mask, lf, lt, A, b, Q, C=C, d=dvec, **kw)
+        return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), C=C, d=dvec,
+                   **kw)
 
     def _latent(self, n: int) -> int:
         """m, the latent dimension, for n observed dimensions."""
@@ -229,21 +201,16 @@ class SLDS(ARHMM):
         if d < n:
             C = pyro.sample("C", dist.Normal(torch.zeros(n, d, dtype=dt), self.emission_scale).to_event(2))
             dvec = pyro.sample("d", dist.Normal(torch.zeros(n, dtype=dt), self.emission_scale).to_event(1))
-        jump = None
-        if self.jump_prob > 0:
-            j_loc = torch.full((d,), math.log(self.jump_scale), dtype=dt)
-            jump = pyro.sample("jump_sd", dist.LogNormal(j_loc, 1.0).to_event(1))
         if self.filter == "imm" and self.svi_block > 0:
             yb, mb, start, count_from = self._blocks(x_prev, x_next, mask)
             first = first_step_logits(pi0, P)
             log_first = torch.where(start.unsqueeze(-1), first, _safe_log(stick_breaking(v)))
-            lf, lt, A, b, Q = self._jumps(log_first, _safe_log(P), A, b, self._noise_cov(sd, W), jump)
-            f = imm_filter(yb, mb, lf, lt, A, b, Q, r**2 + self.obs_noise_floor**2,
+            f = imm_filter(yb, mb, log_first, _safe_log(P), A, b, self._noise_cov(sd, W), r**2 + self.obs_noise_floor**2,
                            C=C, d=dvec, s0_mean=torch.zeros(d, dtype=dt), s0_cov=self.s0_scale**2 * torch.eye(d, dtype=dt),
                            first_per_demo=True, count_from=count_from)
         else:
             y, frame_mask = frames_of(x_prev, x_next, mask)
-            f = self._run_filter(self.filter, y, frame_mask, pi0, P, A, b, sd, W, r, C, dvec, jump)
+            f = self._run_filter(self.filter, y, frame_mask, pi0, P, A, b, sd, W, r, C, dvec)
         pyro.factor("y", f.log_marginal.sum())
 
     def _blocks(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
@@ -288,11 +255,9 @@ class SLDS(ARHMM):
         if self._latent(x_prev.shape[-1]) < x_prev.shape[-1]:
             pyro.sample("C", dist.Normal(self._loc("C"), pyro.param("C_scale")).to_event(2))
             pyro.sample("d", dist.Normal(self._loc("d"), pyro.param("d_scale")).to_event(1))
-        if self.jump_prob > 0:
-            pyro.sample("jump_sd", dist.LogNormal(pyro.param("jump_loc"), pyro.param("jump_scale")).to_event(1))
 
     _WHITENED = ARHMM._WHITENED + ("r", "C", "d")
-    _POSITIVE = ARHMM._POSITIVE + ("r_scale", "C_scale", "d_scale", "jump_scale")
+    _POSITIVE = ARHMM._POSITIVE + ("r_scale", "C_scale", "d_scale")
 
     # -- initialisation ---------------------------------------------------------------------------------------------
     def _initial(self, space: StateSpace, seed: int):
@@ -335,10 +300,6 @@ class SLDS(ARHMM):
         n = max(1, sum(len(lab) for lab in init.labels))
         out["r_loc"] = np.log(np.maximum(r, self.obs_noise_floor))
         out["r_scale"] = np.full(r.shape, 1.0 / math.sqrt(2.0 * n + 1.0 / self.obs_noise_spread**2))
-        if self.jump_prob > 0:
-            m = self._latent(len(r))
-            out["jump_loc"] = np.full(m, math.log(self.jump_scale))
-            out["jump_scale"] = np.full(m, 0.5)
         return out
 
     # -- the globals ------------------------------------------------------------------------------------------------
@@ -346,11 +307,10 @@ class SLDS(ARHMM):
         """The AR-HMM's guide sites, then the sensor-noise sd r (log-normal) and, with ``latent_dim``, the emission C
         and offset d (normal): draws, means and the NUTS start all read this one table."""
         return super()._guide_sites() + [("r_sd", "lognormal", ("r_loc", "r_scale")), ("C", "normal", ("C_loc", "C_scale")),
-                                         ("d", "normal", ("d_loc", "d_scale")),
-                                         ("jump_sd", "lognormal", ("jump_loc", "jump_scale"))]
+                                         ("d", "normal", ("d_loc", "d_scale"))]
 
     def _optional_sites(self):
-        return ("W", "C", "d", "jump_sd")
+        return ("W", "C", "d")
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """The AR-HMM's globals (``noise_sd`` is the process noise of the latent state) plus ``obs_noise_sd``
@@ -362,20 +322,16 @@ class SLDS(ARHMM):
         if g.get("C") is not None:
             out["emission"] = (g["C"].numpy(), ("observed", "state"))
             out["emission_offset"] = (g["d"].numpy(), ("observed",))
-        if g.get("jump_sd") is not None:
-            out["jump_sd"] = (g["jump_sd"].numpy(), ("state",))
         return out
 
     # -- the posterior over regime paths ----------------------------------------------------------------------------
     def _chain(self, g: dict, y, frame_mask):
         """The GPB2 regime chain of every draw in ``g`` as hmm.py inputs, and the filter's log marginals."""
-        jump = g.get("jump_sd")
         f = self._run_filter("gpb2", y, frame_mask, g["pi0"], g["P"], g["A"], g["b"], g["sd"], g.get("W"), g["r_sd"],
-                             g.get("C"), g.get("d"), jump)
-        lf, lt, *_ = self._jumps(first_step_logits(g["pi0"], g["P"]), _safe_log(g["P"]), g["A"], g["b"], g["A"], jump)
-        init, trans, ll = pairwise_chain(lf, lt, f.first, f.pairwise)
+                             g.get("C"), g.get("d"))
+        init, trans, ll = pairwise_chain(first_step_logits(g["pi0"], g["P"]), _safe_log(g["P"]), f.first, f.pairwise)
         if trans.shape[-3] == 0:  # one step per demo: no transition to carry
-            trans = lt.unsqueeze(-3).unsqueeze(-4)
+            trans = _safe_log(g["P"]).unsqueeze(-3).unsqueeze(-4)
         return init, trans, ll, f.log_marginal
 
     def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
@@ -396,8 +352,7 @@ class SLDS(ARHMM):
         K = self.n_regimes
         draws = self._draw_globals(S, rng)  # first, as in global_draws: draw s of the export is the one behind path s
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        E = 2 * K if self.jump_prob > 0 else K  # the filters' regimes: (regime, jumped) with jumps
-        chunk = max(1, int(2e7 // max(1, D * Tm * E * E * max(1, d))))  # draws per pass, bounding memory
+        chunk = max(1, int(2e7 // max(1, D * Tm * K * K * max(1, d))))  # draws per pass, bounding memory
         smoothed = torch.zeros(D, Tm, K, dtype=torch.float64)
         stay = torch.zeros(D, max(Tm - 1, 0), dtype=torch.float64)
         paths, loglik = [], torch.zeros(D, dtype=torch.float64)
@@ -406,17 +361,16 @@ class SLDS(ARHMM):
                 g = {k: (None if v is None else v[lo : lo + chunk]) for k, v in draws.items()}
                 init, trans, ll, lm = self._chain(g, y, frame_mask)
                 post = hmm_smoother(init, trans, ll, steps.mask)
-                smoothed += post.smoothed.unflatten(-1, (E // K, K)).sum(-2).sum(0)  # the jump summed out
-                pair = post.pairwise.unflatten(-1, (E // K, K)).sum(-2).unflatten(-2, (E // K, K)).sum(-3)
-                stay += torch.diagonal(pair, dim1=-2, dim2=-1).sum(-1).sum(0)
+                smoothed += post.smoothed.sum(0)
+                stay += torch.diagonal(post.pairwise, dim1=-2, dim2=-1).sum(-1).sum(0)
                 loglik += lm.sum(0)
-                paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0] % K)
+                paths.append(hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0])
             smoothed /= S
             stay /= S
             paths_t = torch.cat(paths, dim=0)  # (S, D, Tm)
             mean = self._mean_globals()
             init, trans, ll, _ = self._chain(mean, y, frame_mask)
-            best = hmm_viterbi(init[0], trans[0], ll[0], steps.mask)  # with jumps: the best (regime, jumped) path
+            best = hmm_viterbi(init[0], trans[0], ll[0], steps.mask)
         if not bool(torch.isfinite(smoothed).all()):
             raise FloatingPointError("the SLDS regime posterior has NaN/inf entries; refit with other settings")
         frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
@@ -424,7 +378,7 @@ class SLDS(ARHMM):
             frames.append(np.arange(1, n + 1))
             out_paths.append(paths_t[:, i, :n].numpy())
             p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
-            map_path.append((best.path[i, :n] % K).numpy())
+            map_path.append(best.path[i, :n].numpy())
             marginals.append(smoothed[i, :n].numpy())
         diagnostics = {
             "model": self.name,
