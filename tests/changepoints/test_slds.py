@@ -117,6 +117,45 @@ def test_sequential_and_joint_kalman_updates_agree():
         assert torch.allclose(a, b, atol=1e-10)
 
 
+def test_the_fast_imm_filter_is_the_direct_one_to_round_off():
+    """imm_filter (moment vectors, batch last, mixing by one shared K x K product) against the per-regime
+    _imm_filter_direct it replaced in the SVI: same emissions, log marginals and gradients, with padding, time blocks
+    (count_from, one start distribution per block), a batch of globals and a learned emission C, d."""
+    from tscdl_bayes.changepoints.slds.inference import _imm_filter_direct
+
+    g = torch.Generator().manual_seed(3)
+    D, T, K, m = 7, 9, 3, 2
+    for n, lead in ((2, ()), (2, (2,)), (3, ())):
+        A = (torch.eye(m, dtype=DT) + 0.1 * torch.randn(lead + (K, m, m), generator=g, dtype=DT)).requires_grad_()
+        b = (0.3 * torch.randn(lead + (K, m), generator=g, dtype=DT)).requires_grad_()
+        L = 0.3 * torch.randn(lead + (K, m, m), generator=g, dtype=DT)
+        Q = (L @ L.transpose(-1, -2) + 0.05 * torch.eye(m, dtype=DT)).requires_grad_()
+        R = (0.05 + 0.1 * torch.rand(lead + (n,), generator=g, dtype=DT)).requires_grad_()
+        C = d = None
+        if n != m:
+            C = torch.randn(n, m, generator=g, dtype=DT).requires_grad_()
+            d = torch.randn(n, generator=g, dtype=DT).requires_grad_()
+        log_first = torch.randn(lead + (D, K), generator=g, dtype=DT)
+        P = torch.rand(K, K, generator=g, dtype=DT) + 3.0 * torch.eye(K, dtype=DT)
+        y = torch.cumsum(0.3 * torch.randn(D, T, n, generator=g, dtype=DT), 1)
+        mask = torch.ones(D, T, dtype=torch.bool)
+        mask[1, 5:] = False
+        mask[4, 2:] = False
+        count_from = torch.tensor([0, 2, 0, 3, 1, 0, 2])
+        leaves = [A, b, Q, R] + ([] if C is None else [C, d])
+        out = []
+        for fn in (imm_filter, _imm_filter_direct):
+            f = fn(y, mask, log_first, P.log(), A, b, Q, R, C, d, first_per_demo=True, count_from=count_from)
+            grads = list(torch.autograd.grad(f.log_marginal.sum() + (f.emissions * 0.1).sum(), leaves))
+            out.append((f, grads))
+        (fast, g_fast), (direct, g_direct) = out
+        assert torch.allclose(fast.emissions, direct.emissions, atol=1e-11)
+        assert torch.allclose(fast.log_marginal, direct.log_marginal, atol=1e-11)
+        g_fast[2], g_direct[2] = [0.5 * (q + q.transpose(-1, -2)) for q in (g_fast[2], g_direct[2])]  # Q is symmetric:
+        for a, c in zip(g_fast, g_direct):  # only its gradient's symmetric part reaches the parameters
+            assert torch.allclose(a, c, atol=1e-9, rtol=1e-9)
+
+
 def test_gpb2_and_imm_against_brute_force_on_tiny_problems():
     """K = 2-3, T = 8, data from the model: the moment-matched filters' log p(y) and regime marginals against the
     exact sums over all K^(T-1) paths. Stated tolerances (measured: GPB2 log p(y) within 0.012 nats, mean max-abs
@@ -335,3 +374,34 @@ def test_a_low_dimensional_latent_state_for_wide_observations():
     assert g["emission"][0].shape == (3, 4, 2) and g["obs_noise_sd"][0].shape == (3, 4)
     with pytest.raises(ValueError, match="latent_dim"):
         SLDS(latent_dim=5, **FAST).fit(space)
+
+
+def test_exported_globals_are_the_draws_behind_the_paths(fitted):
+    """Joint draws (issue 12): draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
+    posterior() sampled path s from. The GPB2 chain rebuilt from the exported globals alone, sampled with the
+    posterior's own generator protocol, gives every draw's path, and so its transitions, back exactly."""
+    from tscdl_bayes.changepoints.slds.model import frames_of
+    from tscdl_bayes.inference.hmm import hmm_sample_paths
+
+    _, space, model = fitted
+    S, seed = 6, 3
+    post = model.posterior(space, n_draws=S, seed=seed)
+    g = model.global_draws(S, seed=seed)
+    exported = {"A": g["A"][0], "b": g["b"][0], "sd": g["noise_sd"][0], "P": g["transition"][0], "pi0": g["pi0"][0],
+                "r_sd": g["obs_noise_sd"][0]}
+    exported = {k: torch.as_tensor(v) for k, v in exported.items()}
+    rng = np.random.default_rng(seed)
+    model._draw_globals(S, rng)  # posterior() draws the globals first, then seeds its path generator
+    gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+    steps = Steps.of(space, torch.float64)
+    y, frame_mask = frames_of(steps.x_prev, steps.x_next, steps.mask)
+    init, trans, ll, _ = model._chain(exported, y, frame_mask)
+    paths = hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=gen).paths[0]
+    for i, n in enumerate(steps.lengths):
+        np.testing.assert_array_equal(paths[:, i, :n].numpy(), post.paths[i])
+        for s in range(S):
+            mine = np.flatnonzero(paths[s, i, : n - 1].numpy() != paths[s, i, 1:n].numpy())
+            assert list(post.change_points(i, s)) == list(post.frames[i][mine])
+    # the draws differ from one another (the check is not about one repeated draw), and so do their paths' inputs
+    assert not np.allclose(g["A"][0][0], g["A"][0][1])
+    assert not np.allclose(g["obs_noise_sd"][0][0], g["obs_noise_sd"][0][1])
