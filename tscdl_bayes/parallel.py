@@ -8,19 +8,46 @@ force. Outside any block everything runs serially in this process, exactly as be
 
 Results come back in submission order, so a parallel run returns what the serial run returns (every job carries
 its own seed; nothing depends on which worker ran it).
+
+Nesting: a job may itself call :func:`map_ordered` (a jackknife fold fits a model whose SVI restarts are jobs too).
+Inside a job that already runs in parallel the inner jobs run serially in that worker — never a pool or Dask tasks
+started from a worker, which would oversubscribe the cores (loky) or wait on tasks queued behind the waiting one
+(Dask) — so the folds run in parallel and each fold's restarts one after the other, as they would serially.
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from tscdl_bayes.errors import InputError
 
-__all__ = ["parallel_backend", "map_ordered", "describe_backend"]
+__all__ = ["parallel_backend", "map_ordered", "describe_backend", "in_parallel_job"]
 
 _STATE: dict[str, Any] = {"label": "serial"}
+_LOCAL = threading.local()  # .in_job: this thread is running a job handed out by a parallel map_ordered
+
+
+class _Job:
+    """``fn(item)`` marked as running inside a parallel job, so that nested map_ordered calls run serially."""
+
+    def __init__(self, fn: Callable[[Any], Any]):
+        self.fn = fn
+
+    def __call__(self, item: Any) -> Any:
+        was = getattr(_LOCAL, "in_job", False)
+        _LOCAL.in_job = True
+        try:
+            return self.fn(item)
+        finally:
+            _LOCAL.in_job = was
+
+
+def in_parallel_job() -> bool:
+    """Is this code running inside a job that a parallel :func:`map_ordered` handed out?"""
+    return bool(getattr(_LOCAL, "in_job", False))
 
 
 def describe_backend() -> str:
@@ -87,8 +114,9 @@ def map_ordered(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]
     import joblib
 
     items = list(items)
-    if describe_backend() == "serial":
+    if describe_backend() == "serial" or in_parallel_job() or len(items) < 2:
         for item in items:
             yield fn(item)
         return
-    yield from joblib.Parallel(return_as="generator")(joblib.delayed(fn)(item) for item in items)
+    job = _Job(fn)
+    yield from joblib.Parallel(return_as="generator")(joblib.delayed(job)(item) for item in items)

@@ -14,25 +14,22 @@ from pyro.infer.autoguide import init_to_median
 from tscdl_bayes.inference.svi import ConvergenceWarning, SVIFit, auto_guide, best_of, make_elbo, run_svi
 
 
-def _fake(losses, converged=True):
-    def fit_once(seed):
-        pyro.param("left_behind", torch.tensor(1.0))
-        value = losses.pop(0)
-        return SVIFit([value] * 30, converged, 30, 0.0, seed=seed)
-
-    return fit_once
+def _fake(r, seed, losses, converged=True):
+    assert len(pyro.get_param_store()) == 0  # every restart starts from an empty store
+    pyro.param("left_behind", torch.tensor(1.0))
+    return SVIFit([losses[r]] * 30, converged, 30, 0.0, seed=seed, state=("restart", r))
 
 
 def test_best_of_keeps_the_best_finite_restart_and_clears_the_store():
-    best, fits = best_of(_fake([5.0, float("nan"), 2.0, 3.0]), 4, seed=0)
+    best, fits = best_of(_fake, 4, seed=0, args=([5.0, float("nan"), 2.0, 3.0],))
     assert len(fits) == 4 and best.final_loss == 2.0
-    assert best is fits[2]
+    assert best is fits[2] and best.state == ("restart", 2) and [f.restart for f in fits] == [0, 1, 2, 3]
     assert len(pyro.get_param_store()) == 0
 
 
 def test_best_of_seeds_are_reproducible_and_distinct():
-    _, a = best_of(_fake([1.0, 2.0, 3.0]), 3, seed=7)
-    _, b = best_of(_fake([1.0, 2.0, 3.0]), 3, seed=7)
+    _, a = best_of(_fake, 3, seed=7, args=([1.0, 2.0, 3.0],))
+    _, b = best_of(_fake, 3, seed=7, args=([1.0, 2.0, 3.0],))
     assert [f.seed for f in a] == [f.seed for f in b]
     assert len({f.seed for f in a}) == 3
 
@@ -40,7 +37,7 @@ def test_best_of_seeds_are_reproducible_and_distinct():
 def test_best_of_warns_once_with_the_hint_when_the_best_did_not_converge():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        best_of(_fake([4.0, 3.0], converged=False), 2, seed=0, desc="toy", hint="raise num_steps")
+        best_of(_fake, 2, seed=0, desc="toy", hint="raise num_steps", args=([4.0, 3.0], False))
     msgs = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
     assert len(msgs) == 1
     assert msgs[0].startswith("toy: the best of 2 restart(s) did not converge") and "raise num_steps" in msgs[0]

@@ -126,6 +126,40 @@ def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering):
         pyro.factor("x", Vindex(ll)[z, torch.arange(len(idx))])
 
 
+_INIT_SHIFTS = [0, 1, -1, 2, -2, 3, -3]  # restart r starts k-means at k0 + _INIT_SHIFTS[r % 7] components
+
+
+def _fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k0: int, sk_labels,
+                 sub, tau: float, alpha_prior) -> SVIFit:
+    """Restart ``r`` of :meth:`BayesDPGMM.fit`, a job of its own (``inference.svi.best_of``): initialise from
+    k-means (``k0`` shifted by the restart) or the scikit-learn labels, run SVI, keep a copy of the guide."""
+    pyro.set_rng_seed(seed)
+    rng = np.random.default_rng(seed)
+    if sk_labels is not None:
+        labels = sk_labels
+    else:
+        k = k0 if est.init_components else int(np.clip(k0 + _INIT_SHIFTS[r % len(_INIT_SHIFTS)], 1, K))
+        labels = kmeans_labels(Xs, k, seed)
+    values, masses, _ = init_components(Xs, labels, K, est.prior_, rng)
+    if K > 1:
+        values["beta"] = initial_sticks(masses)
+    if alpha_prior is not None:
+        values["alpha"] = torch.tensor(float(est.alpha), dtype=DTYPE)
+    model = config_enumerate(
+        lambda X: _dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau), default="parallel"
+    )
+    guide = auto_guide(model, ["z"], est.guide, init_to_value(values=values, fallback=init_to_median), est.init_scale)
+    with fast_float():
+        fit = run_svi(
+            model, guide, torch.as_tensor(Xs, dtype=DTYPE), loss=make_elbo(1, jit=est.jit), num_steps=est.num_steps,
+            lr=est.lr, lr_final=est.lr_final, min_steps=est.min_steps, rtol=est.tol,
+            desc=f"bayes-dpgmm restart {r + 1}", progress=est.progress, warn=False, seed=seed,
+        )
+    fit.params = {}  # the guide copy is what we keep
+    fit.state = guide_posterior(guide)
+    return fit
+
+
 class BayesDPGMM(ChangepointModel):
     """Pyro DP Gaussian mixture over stacked windows (Algorithm 1, steps 4-8; see the module docstring).
 
@@ -278,48 +312,15 @@ class BayesDPGMM(ChangepointModel):
             noise_scale=self.noise_scale, noise_sd=self.noise_sd, factor_scale=self.factor_scale, lkj=self.lkj,
             jitter=self.jitter,
         )
-        Xt = torch.as_tensor(Xs, dtype=DTYPE)
         sub = self.subsample_size if self.subsample_size and self.subsample_size < N else None
         tau = self._tempering()
         alpha_prior = tuple(self.alpha_prior) if self.alpha_prior is not None else None
-        model = config_enumerate(
-            lambda X: _dpgmm_model(X, K, self.prior_, self.alpha, alpha_prior, sub, tau), default="parallel"
-        )
         k0 = self.init_components or int(np.clip(round(dp_expected_clusters(self.alpha, N)), 2, K))
-        shifts = [0, 1, -1, 2, -2, 3, -3]
-        guides: dict[int, GuidePosterior] = {}
         sk_labels = self._sklearn_labels(Xs) if self.init == "sklearn" else None
-        counter = iter(range(10**6))
-
-        def fit_once(seed: int) -> SVIFit:
-            r = next(counter)
-            pyro.clear_param_store()
-            pyro.set_rng_seed(seed)
-            rng = np.random.default_rng(seed)
-            if sk_labels is not None:
-                labels = sk_labels
-            else:
-                k = k0 if self.init_components else int(np.clip(k0 + shifts[r % len(shifts)], 1, K))
-                labels = kmeans_labels(Xs, k, seed)
-            values, masses, _ = init_components(Xs, labels, K, self.prior_, rng)
-            if K > 1:
-                values["beta"] = initial_sticks(masses)
-            if alpha_prior is not None:
-                values["alpha"] = torch.tensor(float(self.alpha), dtype=DTYPE)
-            guide = auto_guide(model, ["z"], self.guide, init_to_value(values=values, fallback=init_to_median),
-                               self.init_scale)
-            with fast_float():
-                fit = run_svi(
-                    model, guide, Xt, loss=make_elbo(1, jit=self.jit), num_steps=self.num_steps,
-                    lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
-                    desc=f"bayes-dpgmm restart {r + 1}", progress=self.progress, warn=False, seed=seed,
-                )
-            fit.params = {}  # the guide copy below is what we keep
-            guides[seed] = guide_posterior(guide)
-            return fit
-
-        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="bayes-dpgmm",
-                             hint="raise num_steps or lr")
+        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="bayes-dpgmm",
+                             hint="raise num_steps or lr", args=(self, Xs, K, k0, sk_labels, sub, tau, alpha_prior))
+        guides: dict[int, GuidePosterior] = {f.seed: f.state for f in fits}
+        Xt = torch.as_tensor(Xs, dtype=DTYPE)
         self.guide_ = guides[best.seed]
         self.converged_ = bool(best.converged)
         med = self.guide_.median()

@@ -10,9 +10,11 @@ initialisation.
 
 from __future__ import annotations
 
+import threading
 import time
 import warnings
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +32,8 @@ __all__ = [
     "SVIFit",
     "run_svi",
     "best_of",
+    "RestartJob",
+    "restart_seeds",
     "auto_guide",
     "make_elbo",
     "seed_everything",
@@ -65,6 +69,8 @@ class SVIFit:
     seconds: float
     params: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
     seed: int | None = None
+    state: Any = field(repr=False, default=None)  # what a restart keeps for its model (``best_of``)
+    restart: int | None = None
 
     @property
     def final_loss(self) -> float:
@@ -143,28 +149,70 @@ def run_svi(
     return fit
 
 
+# Pyro's param store, torch's global RNG and the denormal flag are per process: two restarts must never run at once
+# in one process (a threaded Dask worker), so each holds this lock while it runs. Re-entrant: a restart may nest.
+_PROCESS_LOCK = threading.RLock()
+
+
+@dataclass(frozen=True)
+class RestartJob:
+    """One restart as a picklable job: ``fn(r, seed, *args)`` with ``fn`` a module-level function (so a process
+    pool or a Dask worker can import it) returning an :class:`SVIFit` whose ``state`` holds what the model keeps
+    (a guide copy, fitted parameters, its initialisation). ``r`` is the restart's index, ``seed`` its own seed."""
+
+    fn: Callable[..., SVIFit]
+    r: int
+    seed: int
+    args: tuple = ()
+
+    def __call__(self) -> SVIFit:
+        with _PROCESS_LOCK:
+            pyro.clear_param_store()
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # the Jit ELBOs trace the model
+                    fit = self.fn(self.r, self.seed, *self.args)
+            finally:
+                pyro.clear_param_store()
+        fit.restart = self.r
+        return fit
+
+
+def _run_job(job: RestartJob) -> SVIFit:
+    return job()
+
+
+def restart_seeds(seed: int | None, restarts: int) -> list[int]:
+    """The restarts' seeds: derived from ``seed`` and each restart's index alone (``SeedSequence``), so a restart
+    gets the same seed whichever worker runs it, and in whatever order."""
+    return [int(s) for s in np.random.SeedSequence(seed).generate_state(max(1, restarts)).tolist()]
+
+
 def best_of(
-    fit_once: Callable[[int], SVIFit],
+    fit_once: Callable[..., SVIFit],
     restarts: int,
     seed: int | None,
     desc: str = "SVI",
     hint: str = "raise num_steps or check the data scale",
+    args: tuple = (),
 ) -> tuple[SVIFit, list[SVIFit]]:
-    """Run ``fit_once(seed_r)`` for ``restarts`` seeds derived from ``seed``; keep the best final ELBO.
+    """Run ``fit_once(r, seed_r, *args)`` for ``restarts`` seeds derived from ``seed``; keep the best final ELBO.
 
-    ``fit_once`` must clear the param store and initialise its own parameters; the store is cleared again at the
-    end (keep what you need in the returned ``SVIFit`` or a :class:`GuidePosterior`). Restarts whose loss is not
-    finite are discarded unless every restart failed. Convergence is judged on the best restart only: one
-    :class:`ConvergenceWarning` (``desc``, steps, final ELBO and ``hint``) when it did not converge.
+    The restarts are independent jobs (:class:`RestartJob`) handed to :func:`tscdl_bayes.parallel.map_ordered`:
+    serially in this process by default, on ``--jobs N`` processes or a Dask cluster inside a
+    ``parallel_backend`` block, and serially again inside a job that already runs in parallel (a jackknife fold).
+    So ``fit_once`` must be a module-level function of plain (picklable) arguments that keeps nothing in the
+    caller's variables: it initialises its own parameters (the store is cleared before and after it) and returns
+    what the model keeps in ``SVIFit.state``. Restarts whose loss is not finite are discarded unless every restart
+    failed. Convergence is judged on the best restart only: one :class:`ConvergenceWarning` (``desc``, steps,
+    final ELBO and ``hint``) when it did not converge.
     """
-    seeds = np.random.SeedSequence(seed).generate_state(max(1, restarts)).tolist()
-    fits = []
+    from tscdl_bayes.parallel import map_ordered
+
+    jobs = [RestartJob(fit_once, r, s, tuple(args)) for r, s in enumerate(restart_seeds(seed, restarts))]
     try:
-        for s in seeds:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                warnings.filterwarnings("ignore", message=".*torch.jit.trace.*")  # the Jit ELBOs trace the model
-                fits.append(fit_once(int(s)))
+        fits = list(map_ordered(_run_job, jobs))
     finally:
         pyro.clear_param_store()
     finite = [f for f in fits if np.isfinite(f.final_loss)]

@@ -133,6 +133,42 @@ class _Scaler:
         return Xs if self.projection is None else self.projection(Xs)
 
 
+_INIT_SHIFTS = [0, 1, -1, 2, -2]  # a k-means restart r starts at the DP's expected count + _INIT_SHIFTS[r % 5]
+
+
+def _fit_restart(r: int, seed: int, est: "BayesNestedClusterer", As, Bs, w, n_eff: float, point_labels,
+                 equal: bool, scale: float, wt) -> SVIFit:
+    """Restart ``r`` of :meth:`BayesNestedClusterer.fit`, a job of its own (``inference.svi.best_of``): the start
+    (the point clustering's labels, or k-means at a shifted count), SVI, and a copy of the guide in ``state``."""
+    K1, K2 = est.K1_, est.K2_
+    model = config_enumerate(
+        lambda A_, *B_: _nested_model(
+            A_, B_[0] if B_ else None, K1, K2, est.prior_a_, est.prior_b_, est.alpha1, est.alpha2, scale, wt
+        ),
+        default="parallel",
+    )
+    At = torch.as_tensor(As, dtype=DTYPE)
+    data = (At,) if Bs is None else (At, torch.as_tensor(Bs, dtype=DTYPE))
+    pyro.set_rng_seed(seed)
+    rng = np.random.default_rng(seed)
+    use_point = est.init == "point" or (est.init == "auto" and r == 0)
+    values = est._init_values(As, Bs, w, n_eff, r - (est.init == "auto"), _INIT_SHIFTS, seed, rng,
+                              point_labels if use_point else None)
+    guide = auto_guide(model, ["outer_z", "inner_z"], est.guide,
+                       init_to_value(values=values, fallback=init_to_median), est.init_scale)
+    # equal weights: assignments enumerated; unequal: summed out in closed form, no discrete site left
+    loss = make_elbo(2, enumerated=equal, jit=est.jit)
+    with fast_float():
+        fit = run_svi(
+            model, guide, *data, loss=loss, num_steps=est.num_steps,
+            lr=est.lr, lr_final=est.lr_final, min_steps=est.min_steps, rtol=est.tol,
+            desc=f"nested clustering restart {r + 1}", progress=est.progress, warn=False, seed=seed,
+        )
+    fit.params = {}
+    fit.state = guide_posterior(guide)
+    return fit
+
+
 class BayesNestedClusterer(TransitionClusterer):
     """Nested DP mixture of transition states in Pyro, both levels in one model (see the module docstring).
 
@@ -290,43 +326,11 @@ class BayesNestedClusterer(TransitionClusterer):
         equal = bool(np.allclose(w, w[0]))
         scale = float(w[0]) if equal else 1.0
         wt = None if equal else torch.as_tensor(w, dtype=DTYPE)
-        model = config_enumerate(
-            lambda A_, *B_: _nested_model(
-                A_, B_[0] if B_ else None, K1, K2, self.prior_a_, self.prior_b_, self.alpha1, self.alpha2, scale, wt
-            ),
-            default="parallel",
-        )
-        data = (At,) if Bt is None else (At, Bt)
         n_eff = max(1.0, float(w.sum()) / max(float(w.max()), 1e-12))  # candidates per unit weight
         point_labels = self._point_labels(As, Bs, draw) if self.init in ("point", "auto") else None
-        guides: dict[int, GuidePosterior] = {}
-        counter = iter(range(10**6))
-        shifts = [0, 1, -1, 2, -2]
-
-        def fit_once(seed: int) -> SVIFit:
-            r = next(counter)
-            pyro.clear_param_store()
-            pyro.set_rng_seed(seed)
-            rng = np.random.default_rng(seed)
-            use_point = self.init == "point" or (self.init == "auto" and r == 0)
-            values = self._init_values(As, Bs, w, n_eff, r - (self.init == "auto"), shifts, seed, rng,
-                                       point_labels if use_point else None)
-            guide = auto_guide(model, ["outer_z", "inner_z"], self.guide,
-                               init_to_value(values=values, fallback=init_to_median), self.init_scale)
-            # equal weights: assignments enumerated; unequal: summed out in closed form, no discrete site left
-            loss = make_elbo(2, enumerated=equal, jit=self.jit)
-            with fast_float():
-                fit = run_svi(
-                    model, guide, *data, loss=loss, num_steps=self.num_steps,
-                    lr=self.lr, lr_final=self.lr_final, min_steps=self.min_steps, rtol=self.tol,
-                    desc=f"nested clustering restart {r + 1}", progress=self.progress, warn=False, seed=seed,
-                )
-            fit.params = {}
-            guides[seed] = guide_posterior(guide)
-            return fit
-
-        best, fits = best_of(fit_once, self.restarts, self.random_state, desc="nested clustering",
-                             hint="raise num_steps")
+        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="nested clustering",
+                             hint="raise num_steps", args=(self, As, Bs, w, n_eff, point_labels, equal, scale, wt))
+        guides: dict[int, GuidePosterior] = {f.seed: f.state for f in fits}
         self.guide_ = guides[best.seed]
         self.converged_ = bool(best.converged)
         # names: components numbered by the mean order_key of the candidates they hold (posterior median globals)

@@ -63,6 +63,37 @@ from tscdl_bayes.states import StateSpace, stack_windows
 __all__ = ["ARHMM"]
 
 
+def _fit_restart(r: int, seed: int, est: "ARHMM", space: StateSpace, steps: Steps) -> SVIFit:
+    """Restart ``r`` of the SVI fit, a job of its own (``inference.svi.best_of``): the initialisation from this
+    restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``."""
+    seed_everything(seed)
+    init = est._initial(space, seed % (2**31))
+    ref = est._register_params(init, est._torch_dtype())
+    try:
+        fit = run_svi(
+            est._model,
+            est._guide,
+            steps.x_prev,
+            steps.x_next,
+            steps.mask,
+            loss=TraceMeanField_ELBO(),
+            num_steps=est.num_steps,
+            lr=est.lr,
+            lr_final=est.lr_final,
+            min_steps=est.min_steps,
+            rtol=est.rtol,
+            desc="SLDS SVI",
+            progress=est.progress,
+            warn=False,
+            seed=seed,
+        )
+    finally:
+        est.__dict__.pop("_ref", None)
+    fit.state = (est._unwhiten(fit.params, ref), init)
+    fit.params = {}
+    return fit
+
+
 class ARHMM(ChangepointModel):
     """Sticky HDP-HMM switching linear dynamical system (module docstring) behind the change-point contract.
 
@@ -334,40 +365,9 @@ class ARHMM(ChangepointModel):
         return self
 
     def _fit_svi(self, space: StateSpace) -> None:
-        dt = self._torch_dtype()
-        steps = Steps.of(space, dt)
-        inits: dict[int, RegimeInit] = {}
-        refs: dict[int, dict] = {}
-
-        def fit_once(seed: int) -> SVIFit:
-            pyro.clear_param_store()
-            seed_everything(seed)
-            init = inits[seed] = self._initial(space, seed % (2**31))
-            refs[seed] = self._register_params(init, dt)
-            return run_svi(
-                self._model,
-                self._guide,
-                steps.x_prev,
-                steps.x_next,
-                steps.mask,
-                loss=TraceMeanField_ELBO(),
-                num_steps=self.num_steps,
-                lr=self.lr,
-                lr_final=self.lr_final,
-                min_steps=self.min_steps,
-                rtol=self.rtol,
-                desc="SLDS SVI",
-                progress=self.progress,
-                warn=False,
-                seed=seed,
-            )
-
-        try:
-            best, fits = best_of(fit_once, self.restarts, self.random_state, desc="SLDS SVI")  # clears the store
-        finally:
-            self.__dict__.pop("_ref", None)
-        self.params_ = self._unwhiten(best.params, refs[best.seed])
-        self.init_ = inits[best.seed]
+        steps = Steps.of(space, self._torch_dtype())
+        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="SLDS SVI", args=(self, space, steps))
+        self.params_, self.init_ = best.state
         self.diagnostics_ = {
             "inference": "svi",
             "elbo": [[-v for v in f.losses] for f in fits],
