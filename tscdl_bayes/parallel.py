@@ -24,7 +24,7 @@ from typing import Any
 
 from tscdl_bayes.errors import InputError
 
-__all__ = ["parallel_backend", "map_ordered", "describe_backend", "in_parallel_job"]
+__all__ = ["parallel_backend", "map_ordered", "describe_backend", "in_parallel_job", "runs_here"]
 
 _STATE: dict[str, Any] = {"label": "serial"}
 _LOCAL = threading.local()  # .in_job: this thread is running a job handed out by a parallel map_ordered
@@ -105,6 +105,12 @@ def parallel_backend(jobs: int | None = 1, dask: str | None = None) -> Iterator[
             cluster.close()
 
 
+def runs_here(n_items: int) -> bool:
+    """Will :func:`map_ordered` over ``n_items`` items run them in this process (serially)? Then a job may
+    report progress through a callback, or share an object it could not send to a worker."""
+    return describe_backend() == "serial" or in_parallel_job() or n_items < 2
+
+
 def map_ordered(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
     """``fn(item)`` for every item on the backend in force, yielded in the items' order as each one is ready.
 
@@ -114,7 +120,7 @@ def map_ordered(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]
     import joblib
 
     items = list(items)
-    if describe_backend() == "serial" or in_parallel_job() or len(items) < 2:
+    if runs_here(len(items)):
         for item in items:
             yield fn(item)
         return

@@ -41,12 +41,13 @@ def add_thread_option(p: argparse.ArgumentParser) -> None:
                         "more threads cost more than they give; raise it for states of hundreds of dimensions)")
 
 
-def add_parallel_options(p: argparse.ArgumentParser) -> None:
-    """--jobs / --dask: where the jackknife's folds run (tscdl_bayes/parallel.py)."""
-    g = p.add_argument_group("parallel jackknife folds (same results as serial)")
+def add_parallel_options(p: argparse.ArgumentParser, what: str = "jackknife folds, SVI restarts") -> None:
+    """--jobs / --dask: where the independent jobs run (tscdl_bayes/parallel.py): the jackknife's folds, the SVI
+    restarts, the per-video feature maps."""
+    g = p.add_argument_group(f"parallel jobs: {what} (same results as serial)")
     g.add_argument("--jobs", type=int, default=1, metavar="N", help="local worker processes (joblib; default 1)")
     g.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="run the folds on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
+                   help="run the jobs on a dask.distributed scheduler at ADDRESS, or 'local' for a LocalCluster")
 
 
 def set_threads(n: int):

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from tscdl_bayes.cli.common import add_data_options, load_data
+from tscdl_bayes.cli.common import add_data_options, add_parallel_options, load_data
 from tscdl_bayes.errors import InputError
 
 __all__ = ["add_parser", "main", "add_feature_options", "settings_from_args"]
@@ -23,7 +23,8 @@ reduction fitted across all demos (pca, grp, cca, none) to --dims.
 Weights: imagenet (torchvision's file in $TORCH_HOME/hub/checkpoints/, downloaded when missing; offline, copy the
 file there -- the error names it), none (random initialisation: for tests, never real features), or a state_dict
 file. Work is cached in DATA/.tscdl-cache/features (or --cache) per demo and per settings: an interrupted run
-resumes where it stopped."""
+resumes where it stopped. --jobs N (or --dask ADDRESS|local) computes the videos' maps in parallel, one video a
+job, with the same features as a serial run."""
 
 
 def add_feature_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
@@ -87,6 +88,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace DATA/features/ even if tscdl did not write it")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bars (default: only on a terminal)")
+    add_parallel_options(p, "one video per job; a remote --dask cluster needs DATA and --cache on a shared disk")
     add_data_options(p)
     return p
 
@@ -110,7 +112,10 @@ def main(args: argparse.Namespace) -> int:
 
         demos = DemoSet([dataclasses.replace(d, features=None) for d in demos], demos.root, demos.format)
     cache = args.cache or default_cache_dir(args.data)
-    result = extract_features(demos, settings, cache, progress=args.progress)
+    from tscdl_bayes.parallel import parallel_backend
+
+    with parallel_backend(args.jobs, args.dask):  # the videos' maps: serial, --jobs N processes or --dask
+        result = extract_features(demos, settings, cache, progress=args.progress)
     import numpy as np
 
     with atomic_dir(target, overwrite=True) as tmp:

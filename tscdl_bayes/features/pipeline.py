@@ -7,7 +7,8 @@ Stages and what survives an interrupt (:mod:`.cache`):
 
 1. check every demo's video (missing, unreadable, too few frames, crop outside the frame) and build the extractor
    (weights) -- before anything is written, so bad input leaves no cache entry;
-2. per demo, the maps of all frames to ``raw/`` (resumable per demo);
+2. per demo, the maps of all frames to ``raw/`` (resumable per demo; one job per demo through
+   :func:`tscdl_bayes.parallel.map_ordered`, so ``--jobs N`` / ``--dask`` spread the demos over workers);
 3. fit the encoder (vlad / lcd / bovw) and the reducer over the raw maps, streamed batch by batch;
 4. per demo, z(t) to ``sets/<key>/z/`` (resumable), then ``done.json``.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -71,6 +73,55 @@ def _progress(enabled: bool | None, total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="frame", disable=disable, leave=False)
 
 
+_EXTRACTORS: dict[str, Any] = {}  # per process: the network a worker built, by its settings' raw key
+_EXTRACTORS_LOCK = threading.Lock()
+
+
+def _worker_extractor(settings: FeatureSettings):
+    with _EXTRACTORS_LOCK:  # threads of one Dask worker share it (inference only)
+        key = settings.raw_key()
+        if key not in _EXTRACTORS:
+            _EXTRACTORS.clear()
+            _EXTRACTORS[key] = make_extractor(settings)
+        return _EXTRACTORS[key]
+
+
+@dataclass
+class _ExtractJob:
+    """Stage 2 for one demo, a job of its own (``parallel.map_ordered``): every frame's maps into the cache's
+    ``raw/`` file, written under a temporary name and renamed when complete (so a kill loses this demo only).
+    Returns the number of frames. ``extractor`` None: the process's own network for ``settings``."""
+
+    store: Any
+    settings: FeatureSettings
+    extractor: Any = None
+    progress: Any = None  # a callable(n_frames) while running in the caller's process
+
+    def __call__(self, source) -> int:
+        from tscdl_bayes.features.frames import frame_batches
+
+        settings = self.settings
+        extractor = self.extractor if self.extractor is not None else _worker_extractor(settings)
+        writer = None
+        try:
+            for batch in frame_batches(source, settings, prepare=getattr(extractor, "prepare", None)):
+                maps = np.asarray(extractor(batch))
+                if not np.isfinite(maps).all():
+                    raise FloatingPointError(f"{source.path}: the {settings.extractor} maps hold NaN or inf")
+                if writer is None:
+                    dtype = np.float16 if settings.extractor != "sift" else np.float32
+                    writer = self.store.raw_writer(source.demo_id, (source.n_frames, *maps.shape[1:]), dtype)
+                writer.write(maps)
+                if self.progress is not None:
+                    self.progress(len(batch))
+            writer.commit()
+        except BaseException:
+            if writer is not None:
+                writer.abort()
+            raise
+        return source.n_frames
+
+
 def _check_inputs(demos, settings: FeatureSettings):
     from tscdl_bayes.features.frames import check_crop, first_frame, video_source
 
@@ -92,7 +143,9 @@ def extract_features(demos, settings: FeatureSettings, cache: str | Path, *, pro
     """z(t) for every demo of ``demos`` (a DemoSet with videos) under ``settings``, cached in ``cache``.
 
     Finished stages are reused: rerunning after an interrupt recomputes only unfinished demos. ``extractor`` (a
-    callable batch -> maps) replaces the network, for tests and benchmarks.
+    callable batch -> maps) replaces the network, for tests and benchmarks. The demos' maps (stage 2) are
+    independent jobs: inside a ``parallel_backend`` block (``--jobs N`` / ``--dask``) they are computed on its
+    workers, each demo's file written as it finishes, so an interrupted parallel run resumes like a serial one.
     """
     started = time.perf_counter()
     if settings.threads:
@@ -108,6 +161,7 @@ def extract_features(demos, settings: FeatureSettings, cache: str | Path, *, pro
         return FeatureResult({s.demo_id: store.load_z(s.demo_id) for s in sources}, {**info, "reused": True})
     from tscdl_bayes.features.cnn import weights_label
 
+    custom = extractor is not None
     if extractor is None and not all(store.has_raw(s.demo_id) for s in sources):
         extractor = make_extractor(settings)  # weights are loaded (and checked) before anything is written
     store.clean_tmp()
@@ -116,28 +170,19 @@ def extract_features(demos, settings: FeatureSettings, cache: str | Path, *, pro
     todo = [s for s in sources if not store.has_raw(s.demo_id)]
     t0 = time.perf_counter()
     if todo:
-        from tscdl_bayes.features.frames import frame_batches
+        from tscdl_bayes.parallel import map_ordered, runs_here
 
         bar = _progress(progress if progress is not None else settings.progress, sum(s.n_frames for s in todo),
                         f"{settings.extractor} {settings.layer}")
+        here = runs_here(len(todo))
+        # here: one extractor for every demo, and the bar moves batch by batch; on workers each process builds the
+        # network once (weights are not shipped with every demo) unless a custom ``extractor`` was given, and the
+        # bar moves demo by demo as the maps come back in order
+        job = _ExtractJob(store, settings, extractor if here or custom else None, bar.update if here else None)
         with bar:
-            for s in todo:
-                writer = None
-                try:
-                    for batch in frame_batches(s, settings, prepare=getattr(extractor, "prepare", None)):
-                        maps = np.asarray(extractor(batch))
-                        if not np.isfinite(maps).all():
-                            raise FloatingPointError(f"{s.path}: the {settings.extractor} maps hold NaN or inf")
-                        if writer is None:
-                            dtype = np.float16 if settings.extractor != "sift" else np.float32
-                            writer = store.raw_writer(s.demo_id, (s.n_frames, *maps.shape[1:]), dtype)
-                        writer.write(maps)
-                        bar.update(len(batch))
-                    writer.commit()
-                except BaseException:
-                    if writer is not None:
-                        writer.abort()
-                    raise
+            for s, n in zip(todo, map_ordered(job, todo)):
+                if not here:
+                    bar.update(n)
     timings["extract"] = time.perf_counter() - t0
     # stage 3: encoder and reducer, fitted over the raw maps of all demos
     from tscdl_bayes.features.encode import Encoder
