@@ -132,11 +132,19 @@ class OutputFolder:
 
     ``protect`` maps a role to a path that OUT must neither be nor hold (``{"the data folder": DATA, "the --fit
     folder": FIT}``), since replacing OUT would delete it. An existing non-empty OUT is refused unless ``force``.
+
+    A folder written inside another one's staging folder (``tscdl compare``'s per-model folders) names ``final``,
+    where it will live once the outer folder is swapped in (recorded paths name it; a finished run's checkpoints
+    are taken from there), and ``checkpoint_dir``, somewhere outside the staging folder that survives an
+    interrupted run (default: beside the folder, ``.NAME.checkpoints``); the finished folder gets a copy, and the
+    caller deletes ``checkpoint_dir`` once the outer folder is in place.
     """
 
     def __init__(self, path: str | Path, *, force: bool = False, protect: dict[str, str | Path | None] | None = None,
-                 option: str = "--out"):
+                 option: str = "--out", final: str | Path | None = None, checkpoint_dir: str | Path | None = None):
         self.path = Path(path)
+        self.final = Path(final) if final is not None else self.path
+        self._checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.force = force
         if self.path.exists() and not self.path.is_dir():
             raise OutputError(self.path, "exists and is not a folder", f"choose another {option}")
@@ -156,14 +164,19 @@ class OutputFolder:
     def checkpoints(self) -> Path:
         """Where finished jackknife runs are saved while this run is under way (beside OUT, so they survive an
         interrupted run; a finished OUT's own ``checkpoints/`` is copied in, so ``--force`` resumes them too)."""
-        ckpt = self.path.parent / f".{self.path.name}.checkpoints"
-        done = self.path / "checkpoints"
+        ckpt = self._checkpoints_path()
+        done = self.final / "checkpoints"
         if done.is_dir():
             ckpt.mkdir(parents=True, exist_ok=True)
             for f in done.glob("*.json"):
                 if not (ckpt / f.name).exists():
                     shutil.copy2(f, ckpt / f.name)
         return ckpt
+
+    def _checkpoints_path(self) -> Path:
+        if self._checkpoint_dir is not None:
+            return self._checkpoint_dir
+        return self.path.parent / f".{self.path.name}.checkpoints"
 
     @contextlib.contextmanager
     def staging(self) -> Iterator[Path]:
@@ -174,9 +187,12 @@ class OutputFolder:
         try:
             _default_mode(tmp, directory=True)
             yield tmp
-            ckpt = self.path.parent / f".{self.path.name}.checkpoints"
+            ckpt = self._checkpoints_path()
             if ckpt.is_dir() and not (tmp / "checkpoints").exists():
-                os.rename(ckpt, tmp / "checkpoints")
+                if self._checkpoint_dir is None:
+                    os.rename(ckpt, tmp / "checkpoints")
+                else:  # kept until the outer folder is swapped in (its owner deletes it then)
+                    shutil.copytree(ckpt, tmp / "checkpoints")
             _swap_in(tmp, self.path)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -98,3 +98,43 @@ def test_a_bayesian_models_report_shows_its_results_intervals(compared):
         assert c["source"] == "draws" and c["lo"] <= c["mean"] <= c["hi"]
         assert c["mean"] == pytest.approx(sum(t.p_exists for t in result.transitions_for(d)), abs=1e-6)
     assert data["diagnostics"]["elbo"] and data["regimes"]
+
+
+def _snapshot(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_failed_compare_with_force_leaves_the_old_out_intact(tmp_path, monkeypatch):
+    """--force replaces OUT only when everything is written: a failure at the last step (every model's folder
+    already written) leaves the old OUT byte for byte and no staging folder, and keeps the models' finished
+    jackknife folds beside OUT for the next compare, which then replaces OUT whole."""
+    from tscdl_bayes.report import compare
+
+    out = tmp_path / "out"
+    args = ["compare", "--models", "tscdl-point", "--out", str(out)]
+    assert main(args + ["--synthetic-demos", "3"]) == 0
+    before = _snapshot(out)
+    assert "tscdl-point/summary.json" in before and "report.html" in before
+    real = compare.write_comparison
+    written = []
+
+    def fails(runs, staged, *a, **kw):
+        written.extend(p.name for p in staged.iterdir())
+        raise RuntimeError("the comparison failed")
+
+    monkeypatch.setattr(compare, "write_comparison", fails)
+    with pytest.raises(RuntimeError, match="comparison failed"):
+        main(args + ["--synthetic-demos", "4", "--force"])
+    assert "tscdl-point" in written  # the new model folder was complete when it failed
+    assert _snapshot(out) == before
+    leftovers = sorted(p.name for p in tmp_path.iterdir() if p.name != "out")
+    assert leftovers == [".out.tscdl-point.checkpoints"]
+    assert len(list((tmp_path / leftovers[0]).glob("loo-*.json"))) == 4
+    monkeypatch.setattr(compare, "write_comparison", real)
+    assert main(args + ["--synthetic-demos", "4", "--force"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert "demo04" not in before["tscdl-point/transitions.csv"].decode()
+    assert "demo04" in (out / "tscdl-point" / "transitions.csv").read_text()
+    assert len(list((out / "tscdl-point" / "checkpoints").glob("loo-*.json"))) == 4
+    for name, data in _snapshot(out).items():  # recorded paths name OUT, never the staging folder
+        assert b".out.tmp-" not in data, name

@@ -24,8 +24,12 @@ transitions, surviving clusters, metrics when labels exist), OUT/comparison.csv 
 intervals, then each model's report).
 
 --set section.key=value applies to every model whose preset has that key; MODEL:section.key=value to one model
-(e.g. --set bayes-dpgmm:changepoints.num_steps=300). Jackknife folds run on --jobs N local processes or on a
-Dask cluster with --dask ADDRESS (--dask local starts one here); results are the same as serial."""
+(e.g. --set bayes-dpgmm:changepoints.num_steps=300). Jackknife folds and SVI restarts run on --jobs N local
+processes or on a Dask cluster with --dask ADDRESS (--dask local starts one here); results are the same as serial.
+
+OUT is written all-or-nothing, like 'tscdl run': into a folder beside it, swapped in when every model is done, so
+a failed or interrupted compare (with --force too) leaves the old OUT as it was; each model's finished jackknife
+folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the next compare."""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -58,9 +62,9 @@ def main(args: argparse.Namespace) -> int:
     from tscdl_bayes.fileio import OutputFolder
 
     _limits = set_threads(args.threads)  # noqa: F841
-    # the checks of 'tscdl run' (not a file, not DATA, empty unless --force); each model's folder is then written
-    # all-or-nothing, and with --force the old OUT is removed first
-    OutputFolder(args.out, force=args.force, protect={"the data folder": args.data})
+    # the checks of 'tscdl run' (not a file, not DATA, empty unless --force); the comparison is written into a
+    # folder beside OUT and swapped in whole at the end, so a failed or interrupted compare leaves the old OUT
+    out = OutputFolder(args.out, force=args.force, protect={"the data folder": args.data})
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     if not models:
         raise InputError("--models", "no model named", f"e.g. --models {DEFAULT_MODELS}")
@@ -73,14 +77,20 @@ def main(args: argparse.Namespace) -> int:
         overrides["posterior.n_draws"] = args.draws
     demos, truth, data_info, task = load_task(args)
     started = time.perf_counter()
-    if args.out.is_dir() and args.force:
-        shutil.rmtree(args.out)
-    with parallel_backend(args.jobs, args.dask):
-        runs = run_models(demos, models, args.out, seed=args.seed, overrides=overrides, truth=truth,
-                          data_info=data_info, jackknife=args.jackknife, progress=args.progress)
-    if args.data is None:
-        task.write(args.out / "synthetic")
-    data = write_comparison(runs, args.out, demos, tol=args.tol)
+
+    def checkpoints(name: str):  # each model's finished folds, beside OUT: an interrupted compare resumes them
+        return args.out.parent / f".{args.out.name}.{name}.checkpoints"
+
+    with out.staging() as tmp:
+        with parallel_backend(args.jobs, args.dask):
+            runs = run_models(demos, models, tmp, seed=args.seed, overrides=overrides, truth=truth,
+                              data_info=data_info, jackknife=args.jackknife, progress=args.progress,
+                              final=args.out, checkpoints=checkpoints)
+        if args.data is None:
+            task.write(tmp / "synthetic")
+        data = write_comparison(runs, tmp, demos, tol=args.tol)
+    for r in runs:  # OUT/<model>/checkpoints has them now
+        shutil.rmtree(checkpoints(Path(r["folder"]).name), ignore_errors=True)
     print(format_comparison(data))
     print(f"compared {len(models)} models in {time.perf_counter() - started:.1f} s; wrote models.csv, comparison.csv "
           f"and report.html to {args.out}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import html
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -74,9 +75,14 @@ def split_overrides(models: list[str], overrides: dict[str, Any]) -> dict[str, d
 
 def run_models(demos: DemoSet, models: list[str], out: Path, *, seed: int = 0, overrides: dict | None = None,
                truth: dict | None = None, data_info: dict | None = None, jackknife: bool = True,
-               progress: bool | None = None) -> list[dict[str, Any]]:
+               progress: bool | None = None, final: Path | None = None,
+               checkpoints: Callable[[str], Path] | None = None) -> list[dict[str, Any]]:
     """Fit each model (with the jackknife) on ``demos`` and write its outputs to ``out/<model>``; returns one record
-    per model: name, folder, result, summary, run time."""
+    per model: name, folder, result, summary, run time.
+
+    ``out`` may be the staging folder of an :class:`~tscdl_bayes.fileio.OutputFolder` (``tscdl compare``):
+    ``final`` is then where it will live (the paths the outputs record name it), and ``checkpoints(folder_name)``
+    where each model's finished jackknife folds are kept meanwhile, outside the staging folder."""
     from tscdl_bayes.config import load_model
     from tscdl_bayes.fileio import OutputFolder
     from tscdl_bayes.report.outputs import write_outputs
@@ -90,8 +96,11 @@ def run_models(demos: DemoSet, models: list[str], out: Path, *, seed: int = 0, o
         presets.append(preset)
     runs = []
     for m, preset in zip(models, presets):
-        folder = out / _folder_name(m)
-        target = OutputFolder(folder)  # written all-or-nothing; finished jackknife folds are kept beside it
+        name = _folder_name(m)
+        folder = out / name
+        # written all-or-nothing; finished jackknife folds are kept beside it (or where ``checkpoints`` says)
+        target = OutputFolder(folder, final=None if final is None else Path(final) / name,
+                              checkpoint_dir=None if checkpoints is None else checkpoints(name))
         seg = preset.build(random_state=seed, jackknife=jackknife, progress=progress)
         demos.require(seg.modality)
         started = time.perf_counter()
@@ -291,7 +300,16 @@ def write_comparison(runs: list[dict[str, Any]], out: Path, demos: DemoSet | Non
         pd.DataFrame(data["transitions"]).to_csv(fh, index=False, float_format="%.4g")
     with atomic_file(out / "comparison.json") as fh:
         json.dump(_clean(data), fh, indent=1)
-    write_multi_report(out, [(r["result"], r["summary"], r["folder"]) for r in runs], demos, comparison=data)
+    # each model's posterior.nc is read from where its folder is now (a staging folder, until compare swaps it in)
+    recorded = [r["result"].posterior_path for r in runs]
+    try:
+        for r in runs:
+            if r["result"].posterior_path is not None:
+                r["result"].posterior_path = str(Path(r["folder"]) / "posterior.nc")
+        write_multi_report(out, [(r["result"], r["summary"], r["folder"]) for r in runs], demos, comparison=data)
+    finally:
+        for r, path in zip(runs, recorded):
+            r["result"].posterior_path = path
     return data
 
 

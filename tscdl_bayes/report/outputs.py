@@ -91,7 +91,7 @@ def write_outputs(
     """
     folder = out if isinstance(out, OutputFolder) else OutputFolder(out, force=force)
     with folder.staging() as tmp:
-        summary = _write_files(result, demos, tmp, folder.path, segmenter=segmenter, truth=truth,
+        summary = _write_files(result, demos, tmp, folder.final, segmenter=segmenter, truth=truth,
                                data_info=data_info, description=description, started=started)
         if extra is not None:
             extra(tmp)
