@@ -22,7 +22,7 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning as SkConvergenceWarning
 from sklearn.mixture import BayesianGaussianMixture
 
-__all__ = ["DPGMMSettings", "fit_dpgmm", "relabel_by_order"]
+__all__ = ["DPGMMSettings", "fit_dpgmm", "rescale_mixture", "relabel_by_order"]
 
 
 @dataclass
@@ -62,6 +62,11 @@ def fit_dpgmm(
     ``init``: a mixture fitted to similar data (the full fit, for a jackknife fold) whose variational parameters
     start the iterations instead of k-means++ and ``n_init`` restarts (scikit-learn's ``warm_start``); ignored when
     its truncation or covariance type differs from this fit's.
+
+    Its lower bound is not carried over (it was computed on other data): the first iteration never counts as
+    converged, so a warm fit runs at least two. For a jackknife fold, pass the full fit's mixture in this fit's
+    standardisation (:func:`rescale_mixture`): its first E-step then gives every row the responsibilities the
+    full fit gave it, and the EM starts at the full data's fixed point, one demo away from the fold's.
     """
     X = np.asarray(X, dtype=float)
     n, d = X.shape
@@ -101,13 +106,38 @@ def fit_dpgmm(
     if init is not None and init.n_components == k and init.covariance_type == covariance_type \
             and init.means_.shape[1] == d:
         for attr in ("weight_concentration_", "mean_precision_", "means_", "degrees_of_freedom_", "covariances_",
-                     "precisions_cholesky_", "converged_", "lower_bound_"):
+                     "precisions_cholesky_"):
             setattr(gm, attr, copy.deepcopy(getattr(init, attr)))
+        gm.converged_, gm.lower_bound_ = False, -np.inf
         gm.warm_start = True
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SkConvergenceWarning)
         labels = gm.fit_predict(X)
     return labels.astype(int), gm, bool(gm.converged_)
+
+
+def rescale_mixture(gm: BayesianGaussianMixture, scale: np.ndarray, shift: np.ndarray) -> BayesianGaussianMixture:
+    """A copy of ``gm`` for data mapped column by column as x' = scale * x + shift (a change of standardisation):
+    means move, covariances become D Sigma D and precision Cholesky factors D^-1 L (D = diag(scale)); weights and
+    Wishart degrees of freedom stay. Every row then gets the same responsibilities as before the map (the
+    Jacobian is common to all components). ``spherical`` cannot hold a per-column scale: returned as it is."""
+    out = copy.deepcopy(gm)
+    scale = np.asarray(scale, dtype=float)
+    shift = np.asarray(shift, dtype=float)
+    kind = gm.covariance_type
+    if kind == "spherical":
+        return out
+    out.means_ = gm.means_ * scale + shift
+    if kind == "full":
+        out.covariances_ = gm.covariances_ * scale[None, :, None] * scale[None, None, :]
+        out.precisions_cholesky_ = gm.precisions_cholesky_ / scale[None, :, None]
+    elif kind == "tied":
+        out.covariances_ = gm.covariances_ * scale[:, None] * scale[None, :]
+        out.precisions_cholesky_ = gm.precisions_cholesky_ / scale[:, None]
+    else:  # diag
+        out.covariances_ = gm.covariances_ * scale**2
+        out.precisions_cholesky_ = gm.precisions_cholesky_ / scale
+    return out
 
 
 def relabel_by_order(labels: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, dict[int, int]]:

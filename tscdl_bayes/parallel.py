@@ -1,4 +1,4 @@
-"""Independent jobs (jackknife folds, one model per comparison) run through joblib, locally or on Dask.
+"""Independent jobs (jackknife folds, SVI restarts, per-video feature maps) run through joblib, locally or on Dask.
 
 There is no scheduler here: :func:`parallel_backend` only chooses joblib's backend for the ``with`` block —
 ``--jobs N`` gives joblib's process pool (loky) of N workers, ``--dask ADDRESS`` joblib's ``dask`` backend on a

@@ -36,10 +36,11 @@ class PointDPGMM(ChangepointModel):
     reg_covar : variance added to every component's diagonal (in standardised units); it must stay below the
         squared step-to-step change that separates regimes, or the dynamics become invisible
     max_iter, n_init : variational EM iterations and restarts
-    warm_start : a jackknife fold starts from the full fit's mixture (``warm_start_from``) instead of k-means++:
-        the leave-one-out data differ from the full data by one demo, so the EM needs fewer iterations where a cold
-        fit needs many (benchmarks/point_scale.py). It can only pull a fold towards the full fit, so the jackknife
-        can look more stable than a cold one; ``False`` gives the paper's cold folds
+    warm_start : a jackknife fold starts from the full fit's mixture (``warm_start_from``), mapped into the
+        fold's own standardisation, instead of k-means++: its windows start with the responsibilities the full fit
+        gave them, and the leave-one-out data differ from the full data by one demo, so the EM starts near its
+        fixed point and needs a few iterations where a cold fit needs many (benchmarks/point_scale.py). It can only pull a fold towards the full fit, so the jackknife can look more
+        stable than a cold one; ``False`` gives the paper's cold folds
     random_state : seed
     """
 
@@ -102,9 +103,33 @@ class PointDPGMM(ChangepointModel):
     def warm_start_from(self, fitted: "PointDPGMM") -> "PointDPGMM":
         """Start the next ``fit`` from ``fitted``'s mixture (a jackknife fold from the full fit), when
         ``warm_start`` is on; the fold still standardises and fits its own data."""
-        if self.warm_start and getattr(fitted, "mixture_", None) is not None:
-            self._warm = fitted.mixture_
+        if self.warm_start and getattr(fitted, "mixture_", None) is not None \
+                and getattr(fitted, "window_stats_", None) is not None:
+            self._warm = fitted
         return self
+
+    def _warm_mixture(self, full: "PointDPGMM", space: StateSpace, win, Xs: np.ndarray):
+        """``full``'s mixture in this fit's standardisation, or None when a demo is new to it or has another
+        number of windows. The windows of one frame differ between the two fits by a per-column affine map (each
+        fit standardises states and windows on its own demos), read off the shared frames' means and sds
+        (``window_stats_``); under it, the first E-step gives every window the responsibilities the full fit
+        gave it (``mixture.rescale_mixture``)."""
+        from tscdl_bayes.mixture import rescale_mixture
+
+        stats = getattr(full, "window_stats_", None) or {}
+        n, s1, s2 = 0, 0.0, 0.0
+        for i, demo_id in enumerate(space.ids):
+            if demo_id not in stats or stats[demo_id][0] != len(win.rows(i)):
+                return None
+            n, s1, s2 = n + stats[demo_id][0], s1 + stats[demo_id][1], s2 + stats[demo_id][2]
+        if n == 0 or np.shape(s1) != (Xs.shape[1],):
+            return None
+        mean_g = s1 / n  # the full fit's standardised windows of these frames: their mean and sd per column
+        sd_g = np.sqrt(np.maximum(s2 / n - mean_g**2, 0.0))
+        sd_s = Xs.std(axis=0)
+        scale = np.where((sd_g > 1e-9) & (sd_s > 1e-9), sd_s / np.maximum(sd_g, 1e-300), 1.0)
+        shift = Xs.mean(axis=0) - scale * mean_g
+        return rescale_mixture(full.mixture_, scale, shift)
 
     def fit(self, space: StateSpace) -> "PointDPGMM":
         start = time.perf_counter()
@@ -112,9 +137,17 @@ class PointDPGMM(ChangepointModel):
         X = window_basis(win, self.basis)
         self.scaler_ = ColumnScaler.fit(X)
         warm, self._warm = self._warm, None
-        labels, gm, converged = fit_dpgmm(self.scaler_.transform(X), self._settings(), self.random_state, init=warm)
+        Xs = self.scaler_.transform(X)
+        init = None if warm is None else self._warm_mixture(warm, space, win, Xs)
+        labels, gm, converged = fit_dpgmm(Xs, self._settings(), self.random_state, init=init)
         self.mixture_ = gm
         self.labels_ = labels
+        # per demo: count, sum and sum of squares of its standardised windows (a fold's warm start reads the
+        # standardisation of its frames off these; kept when the training data is not)
+        self.window_stats_ = {}
+        for i, demo_id in enumerate(space.ids):
+            rows = Xs[win.rows(i)]
+            self.window_stats_[demo_id] = (len(rows), rows.sum(axis=0), np.einsum("ij,ij->j", rows, rows))
         self.n_used_ = int(len(np.unique(labels)))
         self.converged_ = converged
         self.diagnostics_ = {
@@ -123,7 +156,7 @@ class PointDPGMM(ChangepointModel):
             "truncation": min(self.truncation, len(win.X)),
             "n_iter": None if gm is None else int(gm.n_iter_),
             "lower_bound": None if gm is None else float(gm.lower_bound_),
-            "warm_started": warm is not None,
+            "warm_started": init is not None,
             "seconds": time.perf_counter() - start,
         }
         self._fit_windows = win
