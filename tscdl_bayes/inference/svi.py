@@ -2,9 +2,9 @@
 
 ``run_svi`` runs one optimisation with ClippedAdam and an exponential learning-rate decay, stops when the smoothed
 ELBO stops improving, and says so (``SVIFit.converged``; a :class:`ConvergenceWarning` otherwise). ``best_of`` runs
-several restarts (each from its own initialisation) and keeps the one with the best final ELBO, returning every
-trace for the diagnostics; ``auto_guide`` and ``make_elbo`` build the guide and loss every Pyro model here uses
-(discrete sites enumerated, never sampled). Nothing here knows a model: models pass their own model and
+several restarts (each from its own initialisation, each an independent job that ``--jobs``/``--dask`` run in
+parallel) and keeps the one with the best final ELBO, returning every trace for the diagnostics; ``auto_guide``
+and ``make_elbo`` build the guide and loss every Pyro model here uses (discrete sites enumerated, never sampled). Nothing here knows a model: models pass their own model and
 initialisation.
 """
 
@@ -14,8 +14,8 @@ import threading
 import time
 import warnings
 from collections.abc import Callable
-from typing import Any
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyro
