@@ -1,4 +1,4 @@
-"""Independent jobs (jackknife folds, one model per comparison) run through joblib, locally or on Dask.
+"""Independent jobs (jackknife folds, SVI restarts, per-video feature maps) run through joblib, locally or on Dask.
 
 There is no scheduler here: :func:`parallel_backend` only chooses joblib's backend for the ``with`` block —
 ``--jobs N`` gives joblib's process pool (loky) of N workers, ``--dask ADDRESS`` joblib's ``dask`` backend on a
@@ -8,19 +8,46 @@ force. Outside any block everything runs serially in this process, exactly as be
 
 Results come back in submission order, so a parallel run returns what the serial run returns (every job carries
 its own seed; nothing depends on which worker ran it).
+
+Nesting: a job may itself call :func:`map_ordered` (a jackknife fold fits a model whose SVI restarts are jobs too).
+Inside a job that already runs in parallel the inner jobs run serially in that worker — never a pool or Dask tasks
+started from a worker, which would oversubscribe the cores (loky) or wait on tasks queued behind the waiting one
+(Dask) — so the folds run in parallel and each fold's restarts one after the other, as they would serially.
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from tscdl_bayes.errors import InputError
 
-__all__ = ["parallel_backend", "map_ordered", "describe_backend"]
+__all__ = ["parallel_backend", "map_ordered", "describe_backend", "in_parallel_job", "runs_here"]
 
 _STATE: dict[str, Any] = {"label": "serial"}
+_LOCAL = threading.local()  # .in_job: this thread is running a job handed out by a parallel map_ordered
+
+
+class _Job:
+    """``fn(item)`` marked as running inside a parallel job, so that nested map_ordered calls run serially."""
+
+    def __init__(self, fn: Callable[[Any], Any]):
+        self.fn = fn
+
+    def __call__(self, item: Any) -> Any:
+        was = getattr(_LOCAL, "in_job", False)
+        _LOCAL.in_job = True
+        try:
+            return self.fn(item)
+        finally:
+            _LOCAL.in_job = was
+
+
+def in_parallel_job() -> bool:
+    """Is this code running inside a job that a parallel :func:`map_ordered` handed out?"""
+    return bool(getattr(_LOCAL, "in_job", False))
 
 
 def describe_backend() -> str:
@@ -78,6 +105,12 @@ def parallel_backend(jobs: int | None = 1, dask: str | None = None) -> Iterator[
             cluster.close()
 
 
+def runs_here(n_items: int) -> bool:
+    """Will :func:`map_ordered` over ``n_items`` items run them in this process (serially)? Then a job may
+    report progress through a callback, or share an object it could not send to a worker."""
+    return describe_backend() == "serial" or in_parallel_job() or n_items < 2
+
+
 def map_ordered(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
     """``fn(item)`` for every item on the backend in force, yielded in the items' order as each one is ready.
 
@@ -87,8 +120,9 @@ def map_ordered(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]
     import joblib
 
     items = list(items)
-    if describe_backend() == "serial":
+    if runs_here(len(items)):
         for item in items:
             yield fn(item)
         return
-    yield from joblib.Parallel(return_as="generator")(joblib.delayed(fn)(item) for item in items)
+    job = _Job(fn)
+    yield from joblib.Parallel(return_as="generator")(joblib.delayed(job)(item) for item in items)
