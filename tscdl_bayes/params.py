@@ -262,11 +262,17 @@ def register_specs(qualified_name: str, specs: dict[str, Spec]) -> None:
 
 
 def specs_of(cls: type) -> dict[str, Spec]:
-    """The specs of ``cls``: ``param_specs`` of the class and its bases (the class's own win), then registered ones."""
+    """The specs of ``cls``: ``param_specs`` of the class and its bases (the class's own win), then registered ones.
+    A base's spec is inherited only for a keyword ``cls`` still takes (a subclass may drop an option of its base:
+    the SLDS takes no ``substates`` of the AR-HMM)."""
+    names = set(cls.param_names()) if hasattr(cls, "param_names") else None
     out: dict[str, Spec] = {}
     for klass in reversed(cls.__mro__):
-        out.update(klass.__dict__.get("param_specs", {}) or {})
-        out.update(_REGISTERED.get(f"{klass.__module__}:{klass.__qualname__}", {}))
+        own = {**(klass.__dict__.get("param_specs", {}) or {}),
+               **_REGISTERED.get(f"{klass.__module__}:{klass.__qualname__}", {})}
+        if klass is not cls and names is not None:
+            own = {k: v for k, v in own.items() if k in names}
+        out.update(own)
     return out
 
 

@@ -241,6 +241,15 @@ def initial_regimes(
     labels = remap[labels]
     used = np.zeros(K, dtype=bool)
     used[: len(order)] = True
+    return finish_regimes(X, Y, labels, used, bounds, d, K, a_scale=a_scale, b_scale=b_scale,
+                          noise_floor=noise_floor, noise_rank=noise_rank)
+
+
+def finish_regimes(X: np.ndarray, Y: np.ndarray, labels: np.ndarray, used: np.ndarray, bounds: list[tuple[int, int]],
+                   d: int, K: int, *, a_scale: float, b_scale: float, noise_floor: float,
+                   noise_rank: int = 0) -> RegimeInit:
+    """The :class:`RegimeInit` of final hard labels: every used regime's Bayesian least squares, its noise (and
+    low-rank factors), mean-field sds; unused regimes at the prior's centre. X = [x(t), 1], Y = x(t+1)."""
     stats = _Stats.of(X, Y, labels, K)
     theta, sig2, _ = _fit_all(stats, K, a_scale, b_scale, noise_floor)
     A = np.transpose(theta[:, :d, :], (0, 2, 1)).copy()

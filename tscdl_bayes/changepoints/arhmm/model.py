@@ -52,6 +52,7 @@ from pyro.infer.autoguide.initialization import init_to_value
 from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, slds_emission
 from tscdl_bayes.changepoints.arhmm.init import RegimeInit, initial_regimes
 from tscdl_bayes.changepoints.arhmm.posterior import regime_posterior
+from tscdl_bayes.changepoints.arhmm.substates import expand_chain, expand_initial, initial_substates
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.errors import OptionError
 from tscdl_bayes.inference.families import family_draws, family_mean, family_start
@@ -74,6 +75,14 @@ class ARHMM(ChangepointModel):
     gamma : GEM concentration of the regime weights beta (smaller: fewer regimes)
     alpha : concentration of the transition rows around beta
     kappa : self-transition bonus of the sticky prior (pseudo-counts on P_kk)
+    substates : M, the sub-states of every regime (``arhmm/substates.py``): each regime is a small AR-HMM of its own
+        (M dynamics, an M x M transition matrix, an entry law), regimes switch rarely (the sticky prior above), and
+        the K·M pairs form one chain, still summed out exactly; transitions are regime switches only. 1 (default):
+        one dynamic per regime
+    sub_alpha, sub_kappa : Dirichlet prior of each row of a regime's sub-state transitions, sub_alpha 1 +
+        sub_kappa e_m (and of its entry law, sub_alpha 1); only with substates > 1
+    init_regime_dwell : with substates > 1, the start groups fine dynamics that switch more often than once per
+        this many steps into one regime, and its two-level hard EM expects a regime switch this often
     a_scale, b_scale : prior sd of the entries of A_k - I and of b_k (states are standardised)
     noise_scale, noise_spread : LogNormal prior of the per-dimension noise sd (median, log-sd)
     noise_floor : sd added in quadrature to every noise sd (exact, noise-free data would otherwise diverge)
@@ -93,7 +102,11 @@ class ARHMM(ChangepointModel):
 
     name = "arhmm"
 
+    #: fits pickled before the option existed (and the SLDS, which inherits it) have one dynamic per regime
+    substates = 1
+
     param_specs = {
+        "substates": Int(lo=1), "sub_alpha": Float(gt=0), "sub_kappa": Float(ge=0), "init_regime_dwell": Float(gt=1),
         "n_regimes": Int(lo=2), "noise": Choice("diag", "lowrank"), "noise_rank": Int(lo=1), "gamma": Float(gt=0),
         "alpha": Float(gt=0), "kappa": Float(ge=0), "a_scale": Float(gt=0), "b_scale": Float(gt=0),
         "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
@@ -113,6 +126,10 @@ class ARHMM(ChangepointModel):
         gamma: float = 2.0,
         alpha: float = 5.0,
         kappa: float = 50.0,
+        substates: int = 1,
+        sub_alpha: float = 1.0,
+        sub_kappa: float = 0.0,
+        init_regime_dwell: float = 30.0,
         a_scale: float = 0.05,
         b_scale: float = 1.0,
         noise_scale: float = 0.1,
@@ -142,6 +159,10 @@ class ARHMM(ChangepointModel):
         self.gamma = gamma
         self.alpha = alpha
         self.kappa = kappa
+        self.substates = substates
+        self.sub_alpha = sub_alpha
+        self.sub_kappa = sub_kappa
+        self.init_regime_dwell = init_regime_dwell
         self.a_scale = a_scale
         self.b_scale = b_scale
         self.noise_scale = noise_scale
@@ -174,8 +195,39 @@ class ARHMM(ChangepointModel):
             return int(self.noise_rank)
         raise OptionError("noise", self.noise, "one of diag, lowrank", type(self).__name__)
 
+    @property
+    def _M(self) -> int:
+        """M, the sub-states per regime (1: the one-level model)."""
+        M = int(self.substates)
+        if M < 1:
+            raise OptionError("substates", self.substates, "an integer >= 1", type(self).__name__)
+        return M
+
+    def _dynamics(self, d: int, r: int, dt):
+        """Sample A, b, sd (and W) inside the enclosing plate (regimes, or the K·M sub-states)."""
+        A = pyro.sample("A", dist.Normal(torch.eye(d, dtype=dt), self.a_scale).to_event(2))
+        b = pyro.sample("b", dist.Normal(torch.zeros(d, dtype=dt), self.b_scale).to_event(1))
+        loc = torch.full((d,), math.log(self.noise_scale), dtype=dt)
+        sd = pyro.sample("sd", dist.LogNormal(loc, self.noise_spread).to_event(1))
+        W = None
+        if r:
+            W = pyro.sample("W", dist.Normal(torch.zeros(d, r, dtype=dt), self.factor_scale).to_event(2))
+        return A, b, sd, W
+
+    def _sub_prior(self, dt) -> tuple[torch.Tensor, torch.Tensor]:
+        """Dirichlet concentrations of every regime's sub-state rows (K, M, M) and entry law (K, M)."""
+        K, M = self.n_regimes, self._M
+        rows = self.sub_alpha * torch.ones(K, M, M, dtype=dt) + self.sub_kappa * torch.eye(M, dtype=dt)
+        return rows, torch.full((K, M), float(self.sub_alpha), dtype=dt)
+
+    def _chain(self, g: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """(pi0, transition matrix) of the chain the emissions index: the regimes', or the expanded K·M one."""
+        if self._M == 1:
+            return g["pi0"], g["P"]
+        return expand_initial(g["pi0"], g["e"]), expand_chain(g["P"], g["R"], g["e"])
+
     def _model(self, x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
-        K, r = self.n_regimes, self._rank
+        K, r, M = self.n_regimes, self._rank, self._M
         D, _, d = x_prev.shape
         dt = x_prev.dtype
         with pyro.plate("sticks", K - 1):
@@ -184,13 +236,16 @@ class ARHMM(ChangepointModel):
         pi0 = pyro.sample("pi0", dist.Dirichlet(base))
         with pyro.plate("regimes", K):
             P = pyro.sample("P", dist.Dirichlet(base + self.kappa * torch.eye(K, dtype=dt)))
-            A = pyro.sample("A", dist.Normal(torch.eye(d, dtype=dt), self.a_scale).to_event(2))
-            b = pyro.sample("b", dist.Normal(torch.zeros(d, dtype=dt), self.b_scale).to_event(1))
-            loc = torch.full((d,), math.log(self.noise_scale), dtype=dt)
-            sd = pyro.sample("sd", dist.LogNormal(loc, self.noise_spread).to_event(1))
-            W = None
-            if r:
-                W = pyro.sample("W", dist.Normal(torch.zeros(d, r, dtype=dt), self.factor_scale).to_event(2))
+            if M == 1:
+                A, b, sd, W = self._dynamics(d, r, dt)
+            else:
+                rows, entry = self._sub_prior(dt)
+                R = pyro.sample("R", dist.Dirichlet(rows).to_event(1))
+                e = pyro.sample("e", dist.Dirichlet(entry))
+        if M > 1:
+            with pyro.plate("substates", K * M):
+                A, b, sd, W = self._dynamics(d, r, dt)
+            pi0, P = self._chain({"pi0": pi0, "P": P, "R": R, "e": e})
         obs = slds_emission(x_prev, A, b, sd, W, self.noise_floor).mask(mask.unsqueeze(-1))
         with pyro.plate("demos", D):
             pyro.sample("x", dist.DiscreteHMM(_safe_log(pi0), _safe_log(P), obs), obs=x_next)
@@ -201,6 +256,8 @@ class ARHMM(ChangepointModel):
         sites = [("v", "beta", ("v_c1", "v_c0")), ("pi0", "dirichlet", ("pi0_conc",)), ("P", "dirichlet", ("P_conc",)),
                  ("A", "normal", ("A_loc", "A_scale")), ("b", "normal", ("b_loc", "b_scale")),
                  ("sd", "lognormal", ("sd_loc", "sd_scale"))]
+        if self._M > 1:
+            sites[3:3] = [("R", "dirichlet", ("R_conc",)), ("e", "dirichlet", ("e_conc",))]
         if self._rank:
             sites.append(("W", "normal", ("W_loc", "W_scale")))
         return sites
@@ -214,13 +271,24 @@ class ARHMM(ChangepointModel):
         with pyro.plate("sticks", K - 1):
             pyro.sample("v", dist.Beta(pyro.param("v_c1"), pyro.param("v_c0")))
         pyro.sample("pi0", dist.Dirichlet(pyro.param("pi0_conc")))
+        M = self._M
         with pyro.plate("regimes", K):
             pyro.sample("P", dist.Dirichlet(pyro.param("P_conc")))
-            pyro.sample("A", dist.Normal(self._loc("A"), pyro.param("A_scale")).to_event(2))
-            pyro.sample("b", dist.Normal(self._loc("b"), pyro.param("b_scale")).to_event(1))
-            pyro.sample("sd", dist.LogNormal(self._loc("sd"), pyro.param("sd_scale")).to_event(1))
-            if self._rank:
-                pyro.sample("W", dist.Normal(self._loc("W"), pyro.param("W_scale")).to_event(2))
+            if M == 1:
+                self._guide_dynamics()
+            else:
+                pyro.sample("R", dist.Dirichlet(pyro.param("R_conc")).to_event(1))
+                pyro.sample("e", dist.Dirichlet(pyro.param("e_conc")))
+        if M > 1:
+            with pyro.plate("substates", K * M):
+                self._guide_dynamics()
+
+    def _guide_dynamics(self):
+        pyro.sample("A", dist.Normal(self._loc("A"), pyro.param("A_scale")).to_event(2))
+        pyro.sample("b", dist.Normal(self._loc("b"), pyro.param("b_scale")).to_event(1))
+        pyro.sample("sd", dist.LogNormal(self._loc("sd"), pyro.param("sd_scale")).to_event(1))
+        if self._rank:
+            pyro.sample("W", dist.Normal(self._loc("W"), pyro.param("W_scale")).to_event(2))
 
     # The Gaussian locations are learned in whitened units around the initialisation, loc = loc0 + scale0 * shift
     # (scale0: the initial guide scale, about one posterior sd), so that one Adam step moves every location by about
@@ -260,6 +328,13 @@ class ARHMM(ChangepointModel):
         for i in range(len(space.states)):
             rows = win.rows(i)
             bounds.append((int(rows[0]), int(rows[-1]) + 1))
+        if self._M > 1:
+            return initial_substates(
+                win.X, bounds, space.dim, n_regimes=self.n_regimes, substates=self._M,
+                regime_dwell=self.init_regime_dwell, a_scale=self.a_scale, b_scale=self.b_scale,
+                noise_floor=self.noise_floor, noise_rank=self._rank, dwell=self.init_dwell, em_iters=self.init_em_iters,
+                merge=self.init_merge, seed=seed,
+            )
         return initial_regimes(
             win.X,
             bounds,
@@ -276,10 +351,20 @@ class ARHMM(ChangepointModel):
         )
 
     def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:
-        """Variational parameters at the initial regimes; unused regimes at their prior."""
-        K, d = init.A.shape[:2]
-        first, trans, usage = init.counts(K)
-        entries = first + trans.sum(0) - np.diag(trans) + init.used  # how often each regime is entered
+        """Variational parameters at the initial regimes; unused regimes at their prior. With sub-states, the
+        regime part reads the regime labels (s // M) and the dynamics part every sub-state."""
+        M = self._M
+        S, d = init.A.shape[:2]
+        K = S // M
+        if M == 1:
+            first, trans, usage = init.counts(K)
+            reg_used = init.used
+        else:
+            reg = RegimeInit(init.A, init.b, init.sd, init.W, init.used, [lab // M for lab in init.labels])
+            first, trans, _ = reg.counts(K)
+            _, _, usage = init.counts(S)
+            reg_used = init.used.reshape(K, M).any(1)
+        entries = first + trans.sum(0) - np.diag(trans) + reg_used  # how often each regime is entered
         later = np.cumsum(entries[::-1])[::-1]
         v_c1 = 1.0 + entries[:-1]
         v_c0 = self.gamma + later[1:]
@@ -301,14 +386,23 @@ class ARHMM(ChangepointModel):
             "sd_scale": np.where(
                 used[:, None], 1.0 / np.sqrt(2.0 * n[:, None] + 1.0 / self.noise_spread**2), self.noise_spread
             )
-            * np.ones((K, d)),
+            * np.ones((S, d)),
         }
+        if M > 1:
+            rows, entry = (t.numpy() for t in self._sub_prior(torch.float64))
+            for lab in init.labels:
+                k, m = lab // M, lab % M
+                same = k[:-1] == k[1:]
+                np.add.at(rows, (k[:-1][same], m[:-1][same], m[1:][same]), 1.0)
+                enter = np.r_[True, ~same]
+                np.add.at(entry, (k[enter], m[enter]), 1.0)
+            out["R_conc"], out["e_conc"] = rows, entry
         if self._rank:
             out["W_loc"] = init.W
             out["W_scale"] = np.full(init.W.shape, self.factor_scale) * np.where(used[:, None, None], 0.1, 1.0)
         return out
 
-    _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "A_scale", "b_scale", "sd_scale", "W_scale")
+    _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "R_conc", "e_conc", "A_scale", "b_scale", "sd_scale", "W_scale")
 
     # -- fitting ----------------------------------------------------------------------------------------------------
     def _torch_dtype(self):
@@ -329,7 +423,7 @@ class ARHMM(ChangepointModel):
         else:
             raise OptionError("inference", self.inference, "one of svi, nuts", type(self).__name__)
         self.diagnostics_["seconds"] = time.perf_counter() - start
-        usage = np.bincount(np.concatenate(self.init_.labels), minlength=self.n_regimes)
+        usage = np.bincount(np.concatenate(self.init_.labels) // self._M, minlength=self.n_regimes)
         self.diagnostics_["n_regimes_init"] = int((usage > 0).sum())
         return self
 
@@ -461,7 +555,8 @@ class ARHMM(ChangepointModel):
         """Draws of the globals for the ArviZ export: name -> (array (S, ...), names of the non-draw dims).
 
         A (regime, state, state_in), b and noise_sd (regime, state), noise_factor (regime, state, rank) when low
-        rank, transition (regime, regime_to), pi0 and stick_weights (regime), and per-regime summaries:
+        rank (with ``substates`` M > 1: per sub-state, dim ``substate`` of size K M, plus sub_transition
+        (regime, sub, sub_to), sub_entry (regime, sub) and substate_radius (substate)), transition (regime, regime_to), pi0 and stick_weights (regime), and per-regime summaries:
         spectral_radius (max |eig A_k|) and dwell_time (expected steps in a visit, 1 / (1 - P_kk)). ``pi0`` is the
         distribution of the regime one step before the first (DiscreteHMM's convention); the first step's regime is
         distributed as pi0 P. Draws come from the mean-field guide (SVI) or from the NUTS samples.
@@ -482,6 +577,15 @@ class ARHMM(ChangepointModel):
         }
         if g.get("W") is not None:
             out["noise_factor"] = (g["W"].numpy(), ("regime", "state", "rank"))
+        M = self._M
+        if M > 1:  # the dynamics belong to the K·M sub-states; the per-regime summaries stay per regime
+            for name in ("A", "b", "noise_sd", "noise_factor"):
+                if name in out:
+                    out[name] = (out[name][0], ("substate",) + out[name][1][1:])
+            out["spectral_radius"] = (eig.unflatten(-1, (self.n_regimes, M)).amax(-1).numpy(), ("regime",))
+            out["substate_radius"] = (eig.numpy(), ("substate",))
+            out["sub_transition"] = (g["R"].numpy(), ("regime", "sub", "sub_to"))
+            out["sub_entry"] = (g["e"].numpy(), ("regime", "sub"))
         return out
 
     # -- the posterior over regime paths ----------------------------------------------------------------------------
@@ -506,7 +610,8 @@ class ARHMM(ChangepointModel):
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         steps = Steps.of(space, torch.float64)
         K = self.n_regimes
-        post = regime_posterior(draws, self._mean_globals(), steps, self._loglik, gen)
+        post = regime_posterior(draws, self._mean_globals(), steps, self._loglik, gen, chain=self._chain,
+                                substates=self._M)
         smoothed, stay, paths_t, best = post.smoothed, post.stay, post.paths, post.viterbi
         loglik = post.log_likelihood * S  # summed over draws, as the diagnostics below divide by S
         frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
