@@ -4,6 +4,7 @@
 - ``emission.py``  one step's emission law and the padded steps (shared with the latent-state SLDS)
 - ``posterior.py`` the regime posterior as a pure function of draws of the globals and the steps
 - ``init.py``      k-means + least squares + sticky hard EM + evidence merges: where the fit starts
+- ``substates.py`` the two-level chain (``substates=M``): M sub-dynamics a regime, expanded into one K·M chain
 """
 
 from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, first_step_logits, slds_emission
