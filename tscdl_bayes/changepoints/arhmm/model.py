@@ -133,8 +133,12 @@ class ARHMM(ChangepointModel):
 
     name = "arhmm"
 
-    #: fits pickled before the option existed (and the SLDS, which inherits it) have one dynamic per regime
+    #: fits pickled before the option existed (and the SLDS, which inherits it) have one dynamic per regime, and
+    #: read the sub-state keywords' defaults (``get_params`` of an old fit.pkl names them all)
     substates = 1
+    sub_alpha = 1.0
+    sub_kappa = 0.0
+    init_regime_dwell = 30.0
 
     param_specs = {
         "substates": Int(lo=1), "sub_alpha": Float(gt=0), "sub_kappa": Float(ge=0), "init_regime_dwell": Float(gt=1),
