@@ -344,7 +344,7 @@ def plot(summary, models, sbc: dict, path: Path) -> None:
     axes = np.atleast_1d(axes)
     ax = axes[0]
     ax.plot([0.4, 1], [0.4, 1], color="grey", lw=0.8, ls="--", label="nominal")
-    for (m, style) in zip(models, ("o-", "s--", "^:", "d-.")):
+    for (m, style) in zip(models, ("o-", "s--", "^:", "d-.", "v-", "x--")):
         e = summary.get((m, "pooled"))
         if e:
             ax.plot(LEVELS, [e[f"coverage{q}"] for q in LEVELS], style, label=m, alpha=0.85)
