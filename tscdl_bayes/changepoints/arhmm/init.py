@@ -158,10 +158,18 @@ def _viterbi_labels(loglik: np.ndarray, bounds: list[tuple[int, int]], used: np.
     np.fill_diagonal(P, stay if m > 1 else 1.0)
     P[:, ~used] = 0.0
     logP = torch.from_numpy(np.log(np.where(P > 0, P, 1e-300)))
+    return viterbi_steps(loglik, bounds, used, logP)
+
+
+def viterbi_steps(loglik: np.ndarray, bounds: list[tuple[int, int]], used: np.ndarray, logP: torch.Tensor) -> np.ndarray:
+    """The most probable state of every step (rows of ``loglik`` (N, S), demos at ``bounds``) under the chain
+    ``logP`` (S, S), starting anywhere among the ``used`` states and never entering an unused one."""
+    S = loglik.shape[1]
+    logP = logP.clone()
     logP[:, torch.from_numpy(~used)] = -torch.inf
     init = torch.from_numpy(np.where(used, 0.0, -np.inf))
     T_max = max(hi - lo for lo, hi in bounds)
-    ll = torch.zeros(len(bounds), T_max, K, dtype=torch.float64)
+    ll = torch.zeros(len(bounds), T_max, S, dtype=torch.float64)
     mask = torch.zeros(len(bounds), T_max, dtype=torch.bool)
     for i, (lo, hi) in enumerate(bounds):
         ll[i, : hi - lo] = torch.from_numpy(loglik[lo:hi])

@@ -33,8 +33,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from tscdl_bayes.changepoints.arhmm.init import RegimeInit, _Stats, finish_regimes, initial_regimes, _fit_all, _step_loglik
-from tscdl_bayes.inference.hmm import hmm_viterbi
+from tscdl_bayes.changepoints.arhmm.init import (
+    RegimeInit, _fit_all, _Stats, _step_loglik, finish_regimes, initial_regimes, viterbi_steps,
+)
 
 __all__ = ["expand_chain", "expand_initial", "regime_labels", "initial_substates"]
 
@@ -108,7 +109,6 @@ def _two_level_viterbi(loglik: np.ndarray, bounds, used: np.ndarray, labels: np.
     """Hard assignment of every step to a (regime, sub-state) pair: Viterbi over the expanded chain with regime
     switches every ``regime_dwell`` steps on average, the sub-state chains and entry laws estimated from ``labels``
     (add-one counts over the used sub-states)."""
-    S = K * M
     used_r = used.reshape(K, M)
     reg_used = used_r.any(1)
     stay = 1.0 - 1.0 / max(regime_dwell, 1.0 + 1e-9)
@@ -132,16 +132,7 @@ def _two_level_viterbi(loglik: np.ndarray, bounds, used: np.ndarray, labels: np.
     e = e / np.maximum(e.sum(-1, keepdims=True), 1e-300)
     T = expand_chain(torch.from_numpy(P), torch.from_numpy(R), torch.from_numpy(e))
     logT = torch.where(T > 0, T.clamp_min(1e-300).log(), torch.tensor(-torch.inf, dtype=T.dtype))
-    logT[:, torch.from_numpy(~used)] = -torch.inf
-    init = torch.from_numpy(np.where(used, 0.0, -np.inf))
-    T_max = max(hi - lo for lo, hi in bounds)
-    ll = torch.zeros(len(bounds), T_max, S, dtype=torch.float64)
-    mask = torch.zeros(len(bounds), T_max, dtype=torch.bool)
-    for i, (lo, hi) in enumerate(bounds):
-        ll[i, : hi - lo] = torch.from_numpy(loglik[lo:hi])
-        mask[i, : hi - lo] = True
-    path = hmm_viterbi(init, logT, ll, mask).path.numpy()
-    return np.concatenate([path[i, : hi - lo] for i, (lo, hi) in enumerate(bounds)])
+    return viterbi_steps(loglik, bounds, used, logT)
 
 
 def initial_substates(
