@@ -125,6 +125,24 @@ def _predict(mean, cov, A, b, Q):
     return mean, cov
 
 
+def _filter_inputs(y, mask, log_first, log_trans, A, R, s0_mean, s0_cov, first_per_demo):
+    """The IMM filters' shared argument handling: the batch shape of the globals, y in their dtype, the default
+    mask and s(0) prior, and the start and transition logits normalised."""
+    D, T, _ = y.shape
+    m = A.shape[-1]
+    first_lead = log_first.shape[:-2] if first_per_demo else log_first.shape[:-1]
+    lead = torch.broadcast_shapes(first_lead, log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
+    dt = A.dtype
+    if mask is None:
+        mask = torch.ones(D, T, dtype=torch.bool)
+    if s0_mean is None:
+        s0_mean = torch.zeros(m, dtype=dt)
+    if s0_cov is None:
+        s0_cov = torch.eye(m, dtype=dt)
+    return (lead, dt, y.to(dt), mask, s0_mean, s0_cov, log_first - log_first.logsumexp(-1, keepdim=True),
+            log_trans - log_trans.logsumexp(-1, keepdim=True))
+
+
 def _imm_filter_direct(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None, *,
                        first_per_demo: bool = False, count_from: torch.Tensor | None = None) -> IMMFilter:
     """:func:`imm_filter` written directly: per-regime m x m products, the batch first (wide states take it).
@@ -139,18 +157,8 @@ def _imm_filter_direct(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None
     """
     D, T, n = y.shape
     K, m = A.shape[-3], A.shape[-1]
-    first_lead = log_first.shape[:-2] if first_per_demo else log_first.shape[:-1]
-    lead = torch.broadcast_shapes(first_lead, log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
-    dt = A.dtype
-    y = y.to(dt)
-    if mask is None:
-        mask = torch.ones(D, T, dtype=torch.bool)
-    if s0_mean is None:
-        s0_mean = torch.zeros(m, dtype=dt)
-    if s0_cov is None:
-        s0_cov = torch.eye(m, dtype=dt)
-    log_first = log_first - log_first.logsumexp(-1, keepdim=True)
-    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    lead, dt, y, mask, s0_mean, s0_cov, log_first, log_trans = _filter_inputs(
+        y, mask, log_first, log_trans, A, R, s0_mean, s0_cov, first_per_demo)
     # regime-level parameters broadcast over demos: (..., 1, K, ...)
     A_, b_, Q_ = A.unsqueeze(-4), b.unsqueeze(-3), Q.unsqueeze(-4)
     Cx = None if C is None else C.unsqueeze(-3).unsqueeze(-3)  # (..., 1, 1, n, m) over (demo, regime)
@@ -235,18 +243,8 @@ def imm_filter(y, mask, log_first, log_trans, A, b, Q, R, C=None, d=None, s0_mea
     if m > _MOMENT_MAX or n > _MOMENT_MAX:
         return _imm_filter_direct(y, mask, log_first, log_trans, A, b, Q, R, C, d, s0_mean, s0_cov,
                                   first_per_demo=first_per_demo, count_from=count_from)
-    first_lead = log_first.shape[:-2] if first_per_demo else log_first.shape[:-1]
-    lead = torch.broadcast_shapes(first_lead, log_trans.shape[:-2], A.shape[:-3], R.shape[:-1])
-    dt = A.dtype
-    y = y.to(dt)
-    if mask is None:
-        mask = torch.ones(D, T, dtype=torch.bool)
-    if s0_mean is None:
-        s0_mean = torch.zeros(m, dtype=dt)
-    if s0_cov is None:
-        s0_cov = torch.eye(m, dtype=dt)
-    log_first = log_first - log_first.logsumexp(-1, keepdim=True)
-    log_trans = log_trans - log_trans.logsumexp(-1, keepdim=True)
+    lead, dt, y, mask, s0_mean, s0_cov, log_first, log_trans = _filter_inputs(
+        y, mask, log_first, log_trans, A, R, s0_mean, s0_cov, first_per_demo)
     G, h = _moment_map(A, b, Q)  # (..., K, a, a), (..., K, a)
     h = h.unsqueeze(-1)  # (..., K, a, 1): over demos
     # batch-last views: R (..., 1, n, 1) over (K, n, D); C (..., 1, n, m, 1); d (..., 1, n, 1); y(t) (n, D)
