@@ -136,12 +136,18 @@ TASKS: dict[str, Task] = {t.name: t for t in [
          3, 10.0, 10, dict(subjects=range(1, 6), sides=(0, 1), order=("PEN", "ABD", "FEL", "IR"), seconds=15.0)),
     Task("watch-long-tune", "tune", "watch", "subjects 1-5, right arm, all 7 exercises, whole sets",
          3, 10.0, 10, dict(subjects=range(1, 6), sides=(1,), order=tuple(WATCH_EXERCISES), seconds=None)),
+    Task("watch-long-tune-left", "tune", "watch", "subjects 1-5, left arm, all 7 exercises in reverse, whole sets",
+         3, 10.0, 10, dict(subjects=range(1, 6), sides=(0,), order=tuple(reversed(WATCH_EXERCISES)), seconds=None)),
     Task("vowels-tune", "tune", "vowels", "speakers 1-4, training utterances, 2 per step",
          3, 156.25, 10, dict(speakers=(1, 2, 3, 4), split="TRAIN", n_demos=8, seed=0)),
     Task("watch-4step-report", "report", "watch", "subjects 6-10, both arms, ER-TRAP-ROW-ABD, 15 s of each set",
          3, 10.0, 10, dict(subjects=range(6, 11), sides=(0, 1), order=("ER", "TRAP", "ROW", "ABD"), seconds=15.0)),
     Task("watch-long-report", "report", "watch", "subjects 6-10, left arm, all 7 exercises in reverse, whole sets",
          3, 10.0, 10, dict(subjects=range(6, 11), sides=(0,), order=tuple(reversed(WATCH_EXERCISES)), seconds=None)),
+    # added at stop 17 for one more out-of-sample check of the shared-count model (activity-steps), before any
+    # model had been run on it: the report subjects' right arm, all 7 exercises in the original order
+    Task("watch-long-report-right", "report", "watch", "subjects 6-10, right arm, all 7 exercises, whole sets",
+         3, 10.0, 10, dict(subjects=range(6, 11), sides=(1,), order=tuple(WATCH_EXERCISES), seconds=None)),
     Task("vowels-report", "report", "vowels", "speakers 5-9, test utterances, 2 per step",
          3, 156.25, 10, dict(speakers=(5, 6, 7, 8, 9), split="TEST", n_demos=8, seed=1)),
 ]}

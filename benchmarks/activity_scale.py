@@ -1,7 +1,7 @@
 """Cost of the activity presets: against the point estimate on 16 synthetic demos, and against frames.
 
 1. The paper's synthetic task, 16 demos (control noise): seconds of a whole ``fit`` (states, change points,
-   transition-state stage) of ``tscdl-point``, ``activity`` and ``activity-hsmm``, measured in this run, and each
+   transition-state stage) of ``tscdl-point``, ``activity``, ``activity-steps`` and ``activity-hsmm``, measured in this run, and each
    one's ratio to the point estimate.
 2. Frames: one demo made of the smartwatch recordings (``benchmarks/_real_data.py``; ``make bench`` installs them)
    cut to T frames, T doubling, at one context width; seconds of the change-point fit and of 100 posterior draws, milliseconds per
@@ -33,7 +33,7 @@ from tscdl_bayes.states import build_states  # noqa: E402
 def synthetic_ratio(n_demos: int = 16, seed: int = 0) -> None:
     demos = synthesize(n_demos, seed=seed, control_noise=0.05).demos
     times = {}
-    for name in ("tscdl-point", "activity", "activity-hsmm"):
+    for name in ("tscdl-point", "activity", "activity-steps", "activity-hsmm"):
         seg = load_model(name).build(random_state=seed, progress=False)
         t0 = time.perf_counter()
         seg.fit(demos)
@@ -58,8 +58,8 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
           "change-point fit + 100 draws")
     print(f"  {'model':22s} {'T':>6s} {'fit s':>7s} {'draws s':>8s} {'ms/frame':>9s}")
     fixed = {"changepoints.context": int(width)}
-    runs = [("activity", fixed, max(frames)), ("activity", {**fixed, "changepoints.prune": 0.0}, exact_up_to),
-            ("activity-hsmm", fixed, hsmm_up_to)]
+    runs = [("activity", fixed, max(frames)), ("activity-steps", fixed, max(frames)),
+            ("activity", {**fixed, "changepoints.prune": 0.0}, exact_up_to), ("activity-hsmm", fixed, hsmm_up_to)]
     for name, over, up_to in runs:
         label = name + (" (exact)" if "changepoints.prune" in over else "")
         ts, secs, fits = [], [], []

@@ -141,3 +141,32 @@ def test_real_recording_fixture_count_within_twice_the_truth():
     n_pred = sum(len(pred[d]) for d in demos.ids)
     n_true = sum(len(d.label_boundaries()) for d in demos)
     assert n_true / 2 <= n_pred <= 2 * n_true
+
+
+def test_shared_steps_recover_the_count_and_draw_one_count_per_draw():
+    """steps = "shared": one number of segments for all demos, with a posterior (module docstring of
+    changepoints.segments): it finds the three activities of every demo; every draw has one count for every demo,
+    the count the joint global draw of the same index exports; same seed, same draws."""
+    demos = periodic_task(n_demos=4, seed=1)
+    space = build_states(demos, "K")
+    shared = ContextSegments(random_state=0, steps="shared").fit(space)
+    assert max(shared.diagnostics_["steps_posterior"], key=shared.diagnostics_["steps_posterior"].get) == 3
+    true = [d.label_boundaries() for d in demos]
+    ps = shared.posterior(space, n_draws=20, seed=0)
+    assert [len(ps.change_points(i, 0)) for i in range(4)] == [2] * 4
+    assert boundary_scores_many(true, [ps.change_points(i, 0) for i in range(4)], 5).f1 >= 0.85
+    counts = shared.global_draws(20, 0)["n_segments"][0]
+    for s in range(20):
+        assert {int(p[s].max()) + 1 for p in ps.paths} == {int(counts[s])}
+    again = shared.posterior(space, n_draws=20, seed=0)
+    for a, b in zip(ps.paths, again.paths):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_shared_steps_preset_loads_and_bad_steps_is_a_named_error():
+    from tscdl_bayes.errors import OptionError
+
+    seg = load_model("activity-steps").build(random_state=0, progress=False)
+    assert seg.changepoints.steps == "shared"
+    with pytest.raises((OptionError, ValueError), match="steps"):
+        ContextSegments(steps="some").fit(build_states(periodic_task(n_demos=2), "K"))

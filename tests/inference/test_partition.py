@@ -7,7 +7,16 @@ import itertools
 import numpy as np
 import pytest
 
-from tscdl_bayes.inference.partition import SegmentScore, partition_map, partition_posterior, partition_sample
+from tscdl_bayes.inference.partition import (
+    SegmentScore,
+    counted_map,
+    counted_partition,
+    counted_sample,
+    log_compositions,
+    partition_map,
+    partition_posterior,
+    partition_sample,
+)
 
 
 def _brute(seg, D, q):
@@ -144,3 +153,119 @@ def test_negative_binomial_lengths_match_enumeration():
     one = partition_posterior(seg, D, np.array([q, q]), shape=np.array([1.0, 1.0 + 1e-12]))
     assert one.log_z[0] == pytest.approx(one.log_z[1], abs=1e-6)
     assert one.log_z[0] == pytest.approx(partition_posterior(seg, D, q).log_z, abs=1e-12)
+
+
+# -- a known number of segments (the shared count of ``steps = "shared"``) ----------------------------------------
+@pytest.mark.parametrize("T,D", [(8, 1), (9, 2), (10, 3)])
+def test_counted_tables_match_enumeration_for_every_count(T, D):
+    """H[k, T] - log_n[k] is the log evidence of exactly k segments under the uniform prior; draws and the MAP
+    follow the enumeration of every k-segment segmentation."""
+    rng = np.random.default_rng(10 * T + D)
+    seg = rng.normal(size=(T + 1, T)) * 2
+    table = counted_partition(seg, D, partition_posterior(seg, D, 0.3), T)
+    for k in range(1, T + 1):
+        segs = [(w, e) for w, e in _brute(seg, D, 0.5) if len(e) == k - 1]
+        assert np.isfinite(table.log_norm[0, k]) == bool(segs)
+        if not segs:
+            assert not np.isfinite(table.log_evidence()[0, k])
+            continue
+        assert table.log_norm[0, k] == pytest.approx(np.log(len(segs)), abs=1e-9)
+        # _brute adds the length law; take the data part alone
+        w = np.array([sum(seg[a + 1, b] for a, b in zip([-1, *e], [*e, T - 1])) for _, e in segs])
+        lse = np.log(np.exp(w - w.max()).sum()) + w.max()
+        assert table.log_evidence()[0, k] == pytest.approx(lse - np.log(len(segs)), abs=1e-9)
+        assert tuple(counted_map(seg, table, k)) == tuple(segs[int(np.argmax(w))][1])
+        if k == 3:
+            p = np.exp(w - lse)
+            p_end = np.zeros(T - 1)
+            for pi, (_, e) in zip(p, segs):
+                p_end[list(e)] += pi
+            draws = [counted_sample(seg, table, k, np.random.default_rng(i)) for i in range(3000)]
+            assert all(len(d) == k - 1 and np.all(np.diff([-1, *d, T - 1]) >= D) for d in draws)
+            freq = np.zeros(T - 1)
+            for d in draws:
+                freq[list(d)] += 1
+            np.testing.assert_allclose(freq / len(draws), p_end, atol=0.04)
+
+
+def test_log_compositions_counts_and_rejects_impossible_counts():
+    assert np.exp(log_compositions(10, 3, 4)[1:4]) == pytest.approx([1, 5, 3])  # 10; 3+7 .. 7+3; 3+3+4 in 3 orders
+    assert np.isneginf(log_compositions(10, 3, 4)[[0, 4]]).all()
+    with pytest.raises(ValueError, match="no kept segmentation has 5 segments"):
+        seg = np.zeros((11, 10))
+        counted_sample(seg, counted_partition(seg, 3, partition_posterior(seg, 3, 0.3), 5), 5, np.random.default_rng(0))
+
+
+def test_pruned_counted_tables_keep_the_exact_evidence_and_recover_the_count():
+    """Over the pruned recursion's kept segments the evidence of every count with posterior mass (within 10 nats of
+    the best) stays within 1e-6 nats of the exact one, within 0.01 nats up to 30 below it, and never above it
+    (pruning sums fewer terms; it drops counts far from the data's); the evidence peaks near the true count, and
+    the MAP at the true count finds the changes."""
+    rng = np.random.default_rng(3)
+    lengths = rng.integers(15, 40, size=20)
+    means = np.cumsum(rng.choice([-1.0, 1.0], size=20) * rng.uniform(1.5, 3.0, size=20))  # neighbours differ
+    y = np.concatenate([rng.normal(m, 1.0, size=n) for m, n in zip(means, lengths)])
+    ends = list(np.cumsum(lengths)[:-1] - 1)
+    seg = _gaussian_mean_score(y - y.mean(), s2=16.0)
+    D, k_true = 5, len(ends) + 1
+    exact = counted_partition(seg, D, partition_posterior(seg, D, 0.05, backward=False), k_true + 6)
+    pruned = counted_partition(seg, D, partition_posterior(seg, D, 0.05, prune=1e-12, backward=False), k_true + 6)
+    assert len(pruned.cand) < len(exact.cand) / 5
+    ev_e, ev_p = exact.log_evidence()[0], pruned.log_evidence()[0]
+    near, mid = ev_e > ev_e.max() - 10.0, ev_e > ev_e.max() - 30.0
+    np.testing.assert_allclose(ev_p[near], ev_e[near], atol=1e-6)
+    np.testing.assert_allclose(ev_p[mid], ev_e[mid], atol=1e-2)
+    assert np.all(ev_p[np.isfinite(ev_p)] <= ev_e[np.isfinite(ev_p)] + 1e-9)
+    assert abs(int(np.argmax(ev_p)) - k_true) <= 3
+    found = np.asarray(counted_map(seg, pruned, k_true))
+    assert len(found) == k_true - 1
+    assert np.mean([np.min(np.abs(found - e)) <= 2 for e in ends]) >= 0.9
+
+
+def test_balance_prior_is_normalised_and_uniform_at_one():
+    """sum over compositions of T into k parts >= D of prod C(m + a - 1, m) = C(M + k a - 1, M) (the closed-form
+    normaliser), checked by enumeration; a = 1 counts the compositions."""
+    from scipy.special import gammaln
+
+    T, D = 12, 2
+    for a in (1.0, 2.5, 8.0, 64.0):
+        got = log_compositions(T, D, 6, a)
+        for k in range(1, 7):
+            tot = []
+            for cuts in itertools.combinations(range(1, T), k - 1):
+                L = np.diff([0, *cuts, T])
+                if np.all(L >= D):
+                    m = L - D
+                    tot.append(np.sum(gammaln(m + a) - gammaln(a) - gammaln(m + 1.0)))
+            want = np.log(np.exp(np.array(tot) - max(tot)).sum()) + max(tot)
+            assert got[k] == pytest.approx(want, abs=1e-9)
+            if a == 1.0:
+                assert np.exp(got[k]) == pytest.approx(len(tot))
+
+
+def test_balanced_prior_draws_follow_enumeration():
+    """With a = 4 the counted tables, draws and MAP follow the enumeration of the 3-segment segmentations weighted
+    by their scores and excess-length weights."""
+    from scipy.special import gammaln
+
+    T, D, a, k = 10, 2, 4.0, 3
+    seg = np.random.default_rng(5).normal(size=(T + 1, T))
+    table = counted_partition(seg, D, partition_posterior(seg, D, 0.3), 4, alpha=(1.0, a))
+    segs = []
+    for cuts in itertools.combinations(range(1, T), k - 1):
+        L = np.diff([0, *cuts, T])
+        if np.all(L >= D):
+            b = [0, *cuts, T]
+            w = sum(seg[b[i], b[i + 1] - 1] for i in range(k)) + np.sum(gammaln(L - D + a) - gammaln(a) - gammaln(L - D + 1.0))
+            segs.append((w, tuple(c - 1 for c in cuts)))
+    w = np.array([x[0] for x in segs])
+    lse = np.log(np.exp(w - w.max()).sum()) + w.max()
+    assert table.log_evidence()[1, k] == pytest.approx(lse - log_compositions(T, D, 4, a)[k], abs=1e-9)
+    assert tuple(counted_map(seg, table, k, j=1)) == segs[int(np.argmax(w))][1]
+    p_end = np.zeros(T - 1)
+    for pi, (_, e) in zip(np.exp(w - lse), segs):
+        p_end[list(e)] += pi
+    freq = np.zeros(T - 1)
+    for i in range(3000):
+        freq[list(counted_sample(seg, table, k, np.random.default_rng(i), j=1))] += 1
+    np.testing.assert_allclose(freq / 3000, p_end, atol=0.04)

@@ -24,6 +24,22 @@ frames x(t) of the two segments it separates (Gaussians of each segment's own fr
 the split, as in ``ContextStatistics._refine``), and P(change after t) is that local posterior averaged over the
 draws.
 
+**Steps shared by the demos** (``steps = "shared"``). The paper's demonstrations are of one task, so every demo
+goes through the same number S of steps. Then, in place of the length law::
+
+    S ~ Uniform{1..S_max}                 one number of segments for all demos
+    a ~ Uniform{1, 2, 4, 8}               how even the steps' shares of a demo are (``balance``; 0 = this grid)
+    a demo's lengths | S, a  ~  prod_i L_i^(a - 1) / Z_S(a)   over its segmentations into S segments of >= D frames
+
+(a discrete symmetric Dirichlet over the shares: a = 1 is uniform over the segmentations, a larger a makes a step
+cut into a long and a short piece less likely, whatever the demo's speed). P(S, a | all demos) is proportional to
+the product of the demos' p(y | S, a) (:func:`tscdl_bayes.inference.partition.counted_partition`, over the segments
+the pruned recursion keeps). A draw takes (S, a) from that posterior, then each demo's segmentation, exactly. One demo's weak change (two similar steps of one person) is then
+kept because the other demos have the step, and one person's extra pause cannot add a segment unless the others
+have it too. S_max is ``max_steps``, or 0: twice the most segments the length-law model's MAP gives any demo,
+plus four (the count prior is truncated there; above it the evidence is negligible). A demo that cannot hold the
+drawn S (a new, short demo in ``tscdl segment``) gets the feasible count nearest to it.
+
 Frame convention: a change after frame t has transition state x(t) (paper Section III-A); a path's "regime" is the
 index of the segment within its demo.
 """
@@ -36,14 +52,23 @@ import numpy as np
 
 from tscdl_bayes.changepoints.activity import ContextStatistics
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.inference.partition import SegmentScore, partition_posterior, partition_sample
-from tscdl_bayes.params import Float, Int
+from tscdl_bayes.errors import OptionError
+from tscdl_bayes.inference.partition import (
+    SegmentScore,
+    counted_map,
+    counted_partition,
+    counted_sample,
+    partition_posterior,
+    partition_sample,
+)
+from tscdl_bayes.params import Choice, Float, Int
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["ContextSegments"]
 
 
 _SHAPES = (1.0, 2.0, 4.0, 8.0)  # the grid of length shapes when ``duration_shape`` = 0
+_BALANCES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)  # the grid of the shared count's balance a when ``balance`` = 0
 
 
 def _path_of(ends: np.ndarray, T: int) -> np.ndarray:
@@ -67,6 +92,10 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     between_floor : smallest between-segment variance of a whitened statistic
     duration_shape : the segment length is D + a negative binomial of this shape r (1: geometric); 0: a grid of
         shapes (1, 2, 4, 8) with a posterior beside the mean length's, pooled over the demos
+    steps : ``"free"`` (each demo its own number of segments, lengths from the length law) or ``"shared"`` (one
+        number of segments S for all demos, with a posterior; module docstring)
+    max_steps : the largest S of the shared count's prior (0: from the data, module docstring)
+    balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, 8
     prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
@@ -80,7 +109,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
         "prune": Float(ge=0, lt=1),
-        "duration_shape": Float(ge=0),
+        "duration_shape": Float(ge=0), "steps": Choice("free", "shared"), "max_steps": Int(lo=0),
+        "balance": Float(ge=0),
     }
 
     def __init__(
@@ -97,6 +127,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         between_floor: float = 0.05,
         prune: float = 1e-12,
         duration_shape: float = 0.0,
+        steps: str = "free",
+        max_steps: int = 0,
+        balance: float = 0.0,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
@@ -113,6 +146,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.between_floor = between_floor
         self.prune = prune
         self.duration_shape = duration_shape
+        self.steps = steps
+        self.max_steps = max_steps
+        self.balance = balance
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
         self.progress = progress
@@ -165,6 +201,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     def fit(self, space: StateSpace) -> "ContextSegments":
         start = time.perf_counter()
+        if self.steps not in ("free", "shared"):
+            raise OptionError("steps", self.steps, "one of free, shared", type(self).__name__)
         self.dim_ = space.dim
         Y = self._fit_statistics(space)
         w = int(self.width_)
@@ -194,13 +232,18 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.shapes_ = np.repeat(np.asarray(shapes, dtype=float), len(grid))
         self.rates_ = 1.0 / np.maximum(self.means_ - self.duration_ + 1.0, 1.0)  # q: mean length D + (1 - q) / q
         log_z = np.zeros(len(self.rates_))
+        kept = []
         for y in Yw:
             _, Db = self._grid(len(y))
             qb, rb = self._block_params(len(y))
-            log_z += partition_posterior(self._segment_table(y), Db, qb, prune=self.prune, backward=False,
-                                         shape=rb).log_z
+            seg = self._segment_table(y)
+            post = partition_posterior(seg, Db, qb, prune=self.prune, backward=False, shape=rb)
+            log_z += post.log_z
+            kept.append((seg, Db, post, (qb, rb)))
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
+        if self.steps == "shared":
+            self._fit_steps(kept)
         self.diagnostics_ = {
             "inference": "exact",
             "context_width": w,
@@ -214,7 +257,53 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             "converged": True,
             "seconds": time.perf_counter() - start,
         }
+        if self.steps == "shared":
+            w = self.step_weights_
+            self.diagnostics_["steps_posterior"] = {int(k): float(p) for k, p in zip(self.step_grid_, w.sum(0))
+                                                    if p > 1e-3}
+            self.diagnostics_["balance_posterior"] = {f"{a:g}": float(p) for a, p in zip(self.balance_grid_, w.sum(1))}
+            self.diagnostics_["steps_max"] = int(self.step_grid_[-1])
         return self
+
+    def _fit_steps(self, kept) -> None:
+        """The posterior over the shared number of segments S (module docstring), from each demo's kept segments."""
+        best = int(np.argmax(self.rate_weights_))
+        feasible = min(int(seg.T) // Db for seg, Db, _, _ in kept)
+        if self.max_steps > 0:
+            cap = int(self.max_steps)
+        else:
+            cap = 2 * max(len(post.map_ends[best]) + 1 for _, _, post, _ in kept) + 4
+        k_max = max(1, min(feasible, cap))
+        self.balance_grid_ = np.asarray(_BALANCES if self.balance == 0 else (float(self.balance),), dtype=float)
+        ev = np.zeros((len(self.balance_grid_), k_max + 1))
+        for seg, Db, post, (qb, rb) in kept:
+            ev += self._steps_table(seg, Db, post, (qb, rb), k_max, np.isfinite(ev).any(0)).log_evidence()
+        ev = ev[:, 1:]
+        if not np.isfinite(ev).any():
+            raise RuntimeError("no number of segments fits every demo (a demo shorter than the minimum duration?)")
+        w = np.exp(ev - ev.max())
+        self.step_grid_ = np.arange(1, k_max + 1)
+        self.step_weights_ = w / w.sum()  # (balance, S)
+
+    def _steps_table(self, seg, Db, post, law, k_max: int, want: np.ndarray):
+        """A demo's counted tables over the kept segments; its exact tables (``prune = 0``) where pruning kept no
+        segmentation with any of the counts ``want`` (a boolean mask over 0..k_max) allows."""
+        table = counted_partition(seg, Db, post, k_max, self.balance_grid_)
+        have = np.isfinite(table.log_evidence()).any(0)
+        if self.prune > 0 and not (have & want).any():
+            exact = partition_posterior(seg, Db, law[0], prune=0.0, backward=False, shape=law[1])
+            table = counted_partition(seg, Db, exact, k_max, self.balance_grid_)
+        return table
+
+    def _draw_steps(self, n_draws: int, seed) -> tuple[np.ndarray, np.ndarray]:
+        """Draws of (balance index, S); draw s uses the stream SeedSequence([seed, s]) (the same draw here and in
+        :meth:`global_draws`)."""
+        base = 0 if seed is None else int(seed)
+        flat = self.step_weights_.ravel()
+        idx = np.asarray([np.random.default_rng(np.random.SeedSequence([base, s])).choice(len(flat), p=flat)
+                          for s in range(int(n_draws))], dtype=int)
+        j, i = np.unravel_index(idx, self.step_weights_.shape)
+        return j, self.step_grid_[i]
 
     # -- the globals --------------------------------------------------------------------------------------------------
     def _check_fitted(self):
@@ -230,6 +319,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return np.asarray(idx, dtype=int)
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+        if getattr(self, "steps", "free") == "shared":
+            j, n = self._draw_steps(n_draws, seed)
+            return {"n_segments": (n.astype(float), ()), "step_balance": (self.balance_grid_[j], ())}
         idx = self._draw_rates(n_draws, seed)
         q = self.rates_[idx]
         out = {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
@@ -272,6 +364,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         Yw = self._whiten(Y)
         S = max(1, int(n_draws))
         rate_idx = self._draw_rates(S, seed)
+        shared = getattr(self, "steps", "free") == "shared"
+        bal, n_steps = self._draw_steps(S, seed) if shared else (None, None)
         base = 0 if seed is None else int(seed)
         frames, out_paths, p_trans, map_path = [], [], [], []
         for i, y in enumerate(Yw):
@@ -279,7 +373,13 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             seg = self._segment_table(y)
             edges, Db = self._grid(T)
             rates, shapes = self._block_params(T)
-            post = partition_posterior(seg, Db, rates, prune=self.prune, shape=shapes)
+            post = partition_posterior(seg, Db, rates, prune=self.prune, shape=shapes, backward=not shared)
+            if shared:
+                want = np.zeros(int(self.step_grid_[-1]) + 1, dtype=bool)
+                want[np.unique(n_steps)] = True
+                table = self._steps_table(seg, Db, post, (rates, shapes), int(self.step_grid_[-1]), want)
+                ok = np.flatnonzero(np.isfinite(table.log_evidence()[0]))
+                fit_k = lambda k: int(ok[np.argmin(np.abs(ok - k))])  # noqa: E731  (nearest feasible count)
             paths = np.zeros((S, T), dtype=np.int64)
             p_acc = np.zeros(T)
             x = space.states[i]
@@ -289,7 +389,10 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             for s in range(S):
                 rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
                 r = int(rate_idx[s])
-                ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng, shapes[r]) + 1] - 1
+                if shared:
+                    ends = edges[counted_sample(seg, table, fit_k(n_steps[s]), rng, int(bal[s])) + 1] - 1
+                else:
+                    ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng, shapes[r]) + 1] - 1
                 path = _path_of(ends, T)
                 if len(ends):
                     path = self._refine(path, self._segment_frames(x, path, sums), rng, p_acc)
@@ -297,7 +400,12 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             frames.append(np.arange(T))
             out_paths.append(paths)
             p_trans.append(np.clip(p_acc[: T - 1] / S, 0.0, 1.0))
-            map_path.append(_path_of(edges[post.map_ends[int(np.argmax(self.rate_weights_))] + 1] - 1, T))
+            if shared:
+                j_map, i_map = np.unravel_index(int(np.argmax(self.step_weights_)), self.step_weights_.shape)
+                k_map = fit_k(int(self.step_grid_[i_map]))
+                map_path.append(_path_of(edges[counted_map(seg, table, k_map, int(j_map)) + 1] - 1, T))
+            else:
+                map_path.append(_path_of(edges[post.map_ends[int(np.argmax(self.rate_weights_))] + 1] - 1, T))
         n_reg = int(max(p.max() for p in out_paths) + 1)
         return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path,
                                n_regimes=max(n_reg, int(max(m.max() for m in map_path)) + 1),

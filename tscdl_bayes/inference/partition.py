@@ -33,7 +33,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-__all__ = ["PartitionPosterior", "SegmentScore", "partition_posterior", "partition_sample", "partition_map"]
+__all__ = ["PartitionPosterior", "SegmentScore", "partition_posterior", "partition_sample", "partition_map",
+           "CountedPartition", "counted_partition", "counted_sample", "counted_map", "log_compositions"]
 
 _NEG = -np.inf
 
@@ -220,3 +221,126 @@ def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.ra
 def partition_map(seg, D: int, q: float, prune: float = 0.0, shape: float | None = None) -> np.ndarray:
     """The most probable segmentation's ends (max-product version of the forward recursion)."""
     return partition_posterior(seg, D, q, prune=prune, backward=False, shape=shape).map_ends[0]
+
+
+# -- a known number of segments --------------------------------------------------------------------------------------
+# A segmentation into exactly k segments of lengths L_i = D + m_i (summing to T) has the prior
+#     p(L_1..L_k | k, a) = prod_i C(m_i + a - 1, m_i) / C(M + k a - 1, M),        M = T - k D,
+# the Dirichlet-multinomial over the excess lengths m_i (symmetric, parameter a): i.i.d. negative-binomial excess
+# lengths of shape a conditioned on their sum, whatever their rate (it cancels, so demos of different speeds share
+# a). a = 1 is uniform over the segmentations; a larger a favours segments of similar length (a step cut into a
+# long and a short piece costs prior mass). The normaliser is the Vandermonde-type identity
+# sum over compositions of prod_i C(m_i + a - 1, m_i) = C(M + k a - 1, M).
+def _log_excess_weight(m, a) -> np.ndarray:
+    """log C(m + a - 1, m) (the unnormalised weight of one segment's excess length m; 0 when a = 1)."""
+    from scipy.special import gammaln
+
+    m = np.asarray(m, dtype=float)
+    return gammaln(m + a) - gammaln(a) - gammaln(m + 1.0)
+
+
+class CountedPartition(NamedTuple):
+    """Forward tables of segmentations into exactly k segments, k = 0..k_max, one per balance a of ``alpha``:
+    ``H[j, k, t + 1]`` = log of the sum over segmentations of y_0..y_t into k kept segments of the product of their
+    ``seg`` scores and excess-length weights C(m + a_j - 1, m) (H[j, 0, 0] = 0 for the empty prefix);
+    ``log_norm[j, k]`` = log C(M + k a_j - 1, M), their sum over *every* segmentation of the whole sequence (block
+    comment above), so that ``log_evidence()`` is log p(y | k, a). ``ptr``, ``cand``: the kept segments of the
+    :class:`PartitionPosterior` they came from; ``alpha`` the grid; ``D`` the minimum length."""
+
+    H: np.ndarray
+    log_norm: np.ndarray
+    ptr: np.ndarray
+    cand: np.ndarray
+    alpha: np.ndarray
+    D: int
+
+    def log_evidence(self) -> np.ndarray:
+        """log p(y | k segments, a): (len(alpha), k_max + 1), -inf where no kept segmentation has k segments."""
+        with np.errstate(invalid="ignore"):
+            out = self.H[:, :, -1] - self.log_norm
+        return np.where(np.isfinite(self.log_norm) & np.isfinite(self.H[:, :, -1]), out, _NEG)
+
+
+def log_compositions(T: int, D: int, k_max: int, a: float = 1.0) -> np.ndarray:
+    """log C(M + k a - 1, M), M = T - k D, for k = 0..k_max (block comment above): with a = 1 the number of ways to
+    cut T frames into k segments of at least D frames; -inf where there is none."""
+    from scipy.special import gammaln
+
+    k = np.arange(k_max + 1, dtype=float)
+    M = T - k * D
+    ok = (k >= 1) & (M >= 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        val = gammaln(M + k * a) - gammaln(np.maximum(k * a, 1e-300)) - gammaln(M + 1.0)
+    out = np.where(ok, val, _NEG)
+    if T == 0:
+        out[0] = 0.0
+    return out
+
+
+def counted_partition(seg, D: int, post: PartitionPosterior, k_max: int, alpha=(1.0,)) -> CountedPartition:
+    """Forward tables for 0..k_max segments and each balance a of ``alpha``, over the kept segments of ``post``
+    (from :func:`partition_posterior` on the same ``seg`` and D; its pruning decides which (start, end) pairs exist,
+    so that the cost is O(len(alpha) k_max x the kept pairs); the normaliser is closed-form). Exact for
+    ``prune = 0``."""
+    score = _as_score(seg)
+    T = score.T
+    alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
+    if np.any(alpha <= 0):
+        raise ValueError("the balance a must be > 0")
+    H = np.full((len(alpha), k_max + 1, T + 1), _NEG)
+    H[:, 0, 0] = 0.0
+    for t in range(T):
+        s = post.cand[post.ptr[t] : post.ptr[t + 1]]
+        if len(s) == 0:
+            continue
+        sc = score(s + 1, t)[None, None, :] + _log_excess_weight((t - s - D)[None, :], alpha[:, None])[:, None, :]
+        H[:, 1:, t + 1] = _lse(H[:, :-1, s + 1] + sc, axis=2)
+    norm = np.stack([log_compositions(T, D, k_max, a) for a in alpha])
+    return CountedPartition(H, norm, post.ptr, post.cand, alpha, int(D))
+
+
+def _counted_weights(score, table: CountedPartition, j: int, k: int, t: int):
+    s = table.cand[table.ptr[t] : table.ptr[t + 1]]
+    return s, table.H[j, k - 1, s + 1] + score(s + 1, t) + _log_excess_weight(t - s - table.D, table.alpha[j])
+
+
+def counted_sample(seg, table: CountedPartition, k: int, rng: np.random.Generator, j: int = 0) -> np.ndarray:
+    """One exact draw (kept segments) of the ends of a segmentation into exactly k segments, balance alpha[j]."""
+    score = _as_score(seg)
+    t = score.T - 1
+    if not np.isfinite(table.H[j, k, t + 1]):
+        raise ValueError(f"no kept segmentation has {k} segments")
+    ends = []
+    while k > 1:
+        s, w = _counted_weights(score, table, j, k, t)
+        p = np.exp(w - w.max())
+        p /= p.sum()
+        s_draw = int(s[min(int((np.cumsum(p) < rng.random()).sum()), len(s) - 1)])
+        ends.append(s_draw)
+        t, k = s_draw, k - 1
+    return np.array(sorted(ends), dtype=int)
+
+
+def counted_map(seg, table: CountedPartition, k: int, j: int = 0) -> np.ndarray:
+    """The most probable segmentation into exactly k segments (max-product over the kept segments), balance
+    alpha[j]."""
+    score = _as_score(seg)
+    T = score.T
+    a = table.alpha[j]
+    M = np.full((k + 1, T + 1), _NEG)
+    M[0, 0] = 0.0
+    back = np.full((k + 1, T), -2, dtype=np.int64)
+    for t in range(T):
+        s = table.cand[table.ptr[t] : table.ptr[t + 1]]
+        if len(s) == 0:
+            continue
+        w = M[:-1, s + 1] + (score(s + 1, t) + _log_excess_weight(t - s - table.D, a))[None, :]
+        i = np.argmax(w, axis=1)
+        M[1:, t + 1] = w[np.arange(k), i]
+        back[1:, t] = s[i]
+    ends, t, i = [], T - 1, k
+    while i > 1:
+        t = int(back[i, t])
+        ends.append(t)
+        i -= 1
+    return np.array(sorted(ends), dtype=int)
