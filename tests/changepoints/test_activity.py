@@ -130,12 +130,13 @@ def test_bad_regime_range_is_a_named_error():
 
 
 @pytest.mark.slow
-def test_real_recording_fixture_count_within_twice_the_truth():
-    """Benchmark-style check on real smartwatch recordings (tests/fixtures/watch/README.md): the default Bayesian
-    preset for such data (activity), not told the count, predicts between half and twice the true number of
-    transitions (the other presets predict 10-20 times too many on such data)."""
+@pytest.mark.parametrize("preset", ["activity", "activity-steps"])
+def test_real_recording_fixture_count_within_twice_the_truth(preset):
+    """Benchmark-style check on real smartwatch recordings (tests/fixtures/watch/README.md): the Bayesian presets
+    for such data, not told the count, predict between half and twice the true number of transitions (the other
+    presets predict 10-20 times too many on such data)."""
     demos = load_demos(FIXTURE)
-    seg = load_model("activity").build(random_state=0, progress=False, n_draws=40)
+    seg = load_model(preset).build(random_state=0, progress=False, n_draws=40)
     seg.fit(demos)
     pred = seg.result_.predicted_frames(0.5)
     n_pred = sum(len(pred[d]) for d in demos.ids)
