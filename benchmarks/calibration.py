@@ -16,12 +16,15 @@
    on one demo simulated from its sticky HDP-HMM prior, states not standardised; ``slds`` on the same switching
    dynamics as a latent state seen through its sensor noise; ``activity`` on statistics drawn from its
    product-partition prior (the exact recursion and its draws; the context statistics are a transform of the data,
-   not part of the generative model). ``activity-hsmm`` has no SBC here.
+   not part of the generative model); ``activity-steps`` on three demos sharing a count and a balance drawn from
+   its prior (the counted recursion, the pooled posterior over (S, a) and the draws). ``activity-hsmm`` has no SBC
+   here.
 
 Results go to ``--out`` (JSON lines, one per fit, so an interrupted run resumes where it stopped; ``calibration.png``
 with the coverage curves and the rank histograms) and a table on stdout.
 
-    python benchmarks/calibration.py [--seeds 20] [--models bayes-dpgmm arhmm slds activity activity-hsmm] [--sbc 30]
+    python benchmarks/calibration.py [--seeds 20] [--models bayes-dpgmm arhmm slds activity activity-steps activity-hsmm]
+        [--sbc 30]
         [--out /tmp/calibration]
 """
 
@@ -42,7 +45,7 @@ from synthetic_conditions import HELD_OUT_SEEDS, TUNING_SEEDS  # noqa: E402
 
 LEVELS = (0.5, 0.8, 0.9, 0.95)
 #: every Bayesian preset (models/*.toml whose change points come with posterior draws)
-BAYESIAN = ("bayes-dpgmm", "arhmm", "slds", "activity", "activity-hsmm")
+BAYESIAN = ("bayes-dpgmm", "arhmm", "slds", "activity", "activity-steps", "activity-hsmm")
 TOL = 3
 
 
@@ -309,8 +312,50 @@ def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     return _rank(rng, np.array(sims), ends[0] + 1 if ends else n_frames)
 
 
+def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
+    """One SBC replicate of ``activity-steps``' shared-count posterior (``inference.partition.counted_partition``),
+    on its own prior: three demos of ``n_frames`` statistics share S ~ Uniform{1..6} segments and a balance a
+    uniform on the model's grid; each demo's excess lengths are Dirichlet-multinomial(a) (Dirichlet shares, then a
+    multinomial), segment means N(0, diag(s^2)), frames N(mean, I). The pieces the model estimates from data are set
+    to the prior's, as in :func:`sbc_activity`; the recursions prune as the preset does. The rank is that of the first
+    demo's first change among draws of (S, a) from the pooled posterior, then of its segmentation given them."""
+    from tscdl_bayes.changepoints.segments import _BALANCES, ContextSegments
+    from tscdl_bayes.inference.partition import counted_partition, counted_sample, partition_posterior
+
+    rng = np.random.default_rng([16, rep])
+    p, D, n_demos, s_max = 2, 5, 3, 6
+    m = ContextSegments(block=1, random_state=rep)
+    m.width_, m.power_, m.duration_ = 4, 1.0, D
+    m.between_ = np.full(p, 4.0)
+    S = int(rng.integers(1, s_max + 1))
+    j_true = int(rng.integers(len(_BALANCES)))
+    a = _BALANCES[j_true]
+    first, tables, segs = None, [], []
+    for d in range(n_demos):
+        shares = rng.dirichlet(np.full(S, a))
+        lengths = D + rng.multinomial(n_frames - S * D, shares)
+        ends = np.cumsum(lengths)[:-1] - 1
+        if d == 0:
+            first = int(ends[0]) + 1 if len(ends) else n_frames
+        y = np.concatenate([rng.normal(0.0, np.sqrt(m.between_)) + rng.normal(0.0, 1.0, size=(n, p)) for n in lengths])
+        seg = m._segment_table(y)
+        post = partition_posterior(seg, D, 1.0 / (n_frames / s_max), prune=m.prune, backward=False)
+        tables.append(counted_partition(seg, D, post, s_max, np.asarray(_BALANCES)))
+        segs.append(seg)
+    ev = sum(t.log_evidence() for t in tables)[:, 1:]
+    w = np.exp(ev - ev.max()).ravel()
+    w /= w.sum()
+    sims = []
+    for _ in range(n_draws):
+        j, i = np.unravel_index(rng.choice(len(w), p=w), ev.shape)
+        e = counted_sample(segs[0], tables[0], int(i) + 1, rng, int(j))
+        sims.append(int(e[0]) + 1 if len(e) else n_frames)
+    return _rank(rng, np.array(sims), first)
+
+
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
-SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("slds", sbc_slds, 60), ("activity", sbc_activity, 120))
+SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("slds", sbc_slds, 60), ("activity", sbc_activity, 120),
+       ("activity-steps", sbc_activity_steps, 120))
 
 
 def rank_test(ranks: np.ndarray, bins: int = 5) -> tuple[np.ndarray, float]:
