@@ -27,18 +27,21 @@ draws.
 **Steps shared by the demos** (``steps = "shared"``). The paper's demonstrations are of one task, so every demo
 goes through the same number S of steps. Then, in place of the length law::
 
-    S ~ Uniform{1..S_max}                 one number of segments for all demos
-    a ~ Uniform{1, 2, 4, 8}               how even the steps' shares of a demo are (``balance``; 0 = this grid)
-    a demo's lengths | S, a  ~  prod_i L_i^(a - 1) / Z_S(a)   over its segmentations into S segments of >= D frames
+    S ~ Uniform{1..S_max}                  one number of segments for all demos
+    a ~ Uniform{1, 2, 4, ..., 128}         how even a demo's segments are (``balance``; 0 = this grid)
+    lengths L_i = D + m_i | S, a           (m_1..m_S) ~ Dirichlet-multinomial(T - S D; a, ..., a)
 
-(a discrete symmetric Dirichlet over the shares: a = 1 is uniform over the segmentations, a larger a makes a step
-cut into a long and a short piece less likely, whatever the demo's speed). P(S, a | all demos) is proportional to
-the product of the demos' p(y | S, a) (:func:`tscdl_bayes.inference.partition.counted_partition`, over the segments
-the pruned recursion keeps). A draw takes (S, a) from that posterior, then each demo's segmentation, exactly. One demo's weak change (two similar steps of one person) is then
-kept because the other demos have the step, and one person's extra pause cannot add a segment unless the others
-have it too. S_max is ``max_steps``, or 0: twice the most segments the length-law model's MAP gives any demo,
-plus four (the count prior is truncated there; above it the evidence is negligible). A demo that cannot hold the
-drawn S (a new, short demo in ``tscdl segment``) gets the feasible count nearest to it.
+(:mod:`tscdl_bayes.inference.partition`: i.i.d. negative-binomial excess lengths of shape a conditioned on the
+demo's length, whatever its speed; a = 1 is uniform over the segmentations, a larger a makes a step cut into a long
+and a short piece less likely). P(S, a | all demos) is the product of the demos' p(y | S, a)
+(:func:`~tscdl_bayes.inference.partition.counted_partition`, over the segments the pruned recursion keeps; a demo
+whose kept segments allow no count the others allow gets its exact tables). A draw takes (S, a) from that
+posterior, then each demo's segmentation given them, exactly. One demo's weak change (two similar steps of one
+person) is then kept because the other demos have the step, and one person's extra pause cannot add a segment
+unless the others' data support one too. S_max is ``max_steps``, or 0: twice the most segments the length-law
+model's MAP gives any demo, plus four (the count prior is truncated there; above it the evidence is negligible),
+and at most what the shortest demo can hold. A demo that cannot hold the drawn S (a new, short demo in
+``tscdl segment``) gets the feasible count nearest to it.
 
 Frame convention: a change after frame t has transition state x(t) (paper Section III-A); a path's "regime" is the
 index of the segment within its demo.
@@ -95,7 +98,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     steps : ``"free"`` (each demo its own number of segments, lengths from the length law) or ``"shared"`` (one
         number of segments S for all demos, with a posterior; module docstring)
     max_steps : the largest S of the shared count's prior (0: from the data, module docstring)
-    balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, 8
+    balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, ..., 128
     prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
@@ -266,7 +269,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return self
 
     def _fit_steps(self, kept) -> None:
-        """The posterior over the shared number of segments S (module docstring), from each demo's kept segments."""
+        """The posterior over the shared number of segments S and the balance a (module docstring), from each demo's
+        kept segments: ``step_weights_`` (balance, S)."""
         best = int(np.argmax(self.rate_weights_))
         feasible = min(int(seg.T) // Db for seg, Db, _, _ in kept)
         if self.max_steps > 0:
