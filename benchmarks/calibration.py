@@ -204,8 +204,9 @@ def sbc_dpgmm(rep: int, n_rows: int, n_draws: int) -> float:
     return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
 
 
-def _sticky_path(rng, m, K: int, n: int) -> np.ndarray:
-    """A regime path of n steps from the sticky weak-limit HDP-HMM prior of ``m`` (gamma, alpha, kappa)."""
+def _sticky_path(rng, m, K: int, n: int, globals_out: dict | None = None) -> np.ndarray:
+    """A regime path of n steps from the sticky weak-limit HDP-HMM prior of ``m`` (gamma, alpha, kappa); the chain's
+    globals (pi0, P) go into ``globals_out`` when given."""
     v = rng.beta(1.0, m.gamma, size=K - 1)
     beta = np.append(v, 1.0) * np.concatenate([[1.0], np.cumprod(1 - v)])
     base = np.maximum(m.alpha * beta, 1e-4)
@@ -215,12 +216,15 @@ def _sticky_path(rng, m, K: int, n: int) -> np.ndarray:
     z[0] = rng.choice(K, p=pi0 @ P)
     for t in range(1, n):
         z[t] = rng.choice(K, p=P[z[t - 1]])
+    if globals_out is not None:
+        globals_out.update(pi0=pi0, P=P)
     return z
 
 
-def _switching_ar(rng, m, z: np.ndarray, d: int) -> np.ndarray:
-    """States x(0..T-1) of the switching VAR(1) x(t+1) = A_z x(t) + b_z + e, parameters from ``m``'s prior."""
-    K = int(z.max()) + 1
+def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None, K: int | None = None) -> np.ndarray:
+    """States x(0..T-1) of the switching VAR(1) x(t+1) = A_z x(t) + b_z + e, parameters from ``m``'s prior (for
+    ``K`` regimes, default those the path uses); they go into ``globals_out`` when given."""
+    K = int(z.max()) + 1 if K is None else int(K)
     A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
     b = rng.normal(0.0, m.b_scale, size=(K, d))
     sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
@@ -228,6 +232,8 @@ def _switching_ar(rng, m, z: np.ndarray, d: int) -> np.ndarray:
     x[0] = rng.normal(0.0, 1.0, size=d)
     for t, k in enumerate(z):
         x[t + 1] = A[k] @ x[t] + b[k] + rng.normal(0.0, np.sqrt(sd[k] ** 2 + m.noise_floor ** 2))
+    if globals_out is not None:
+        globals_out.update(A=A, b=b, sd=sd)
     return x
 
 
@@ -249,6 +255,32 @@ def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
     m.fit(space)
     post = m.posterior(space, n_draws, seed=rep)
     return _rank(rng, np.array([_first_change(p) for p in post.paths[0]]), _first_change(z))
+
+
+def sbc_arhmm_known_globals(rep: int, n_frames: int, n_draws: int) -> float:
+    """The AR-HMM's SBC with the globals fixed at their true values: the same kind of data as :func:`sbc_arhmm`, the
+    paths drawn by the model's own forward-filtering backward sampling (``arhmm.posterior.regime_posterior``) under
+    the simulated globals. It separates the path sampler and frame convention (tested here) from the inference of
+    the globals (what :func:`sbc_arhmm` adds)."""
+    import torch
+
+    from tscdl_bayes.changepoints.arhmm import ARHMM
+    from tscdl_bayes.changepoints.arhmm.emission import Steps
+    from tscdl_bayes.changepoints.arhmm.posterior import regime_posterior
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([17, rep])
+    K, d = 4, 2
+    m = ARHMM(n_regimes=K, progress=False, random_state=rep)
+    g: dict = {}
+    z = _sticky_path(rng, m, K, n_frames - 1, g)
+    x = _switching_ar(rng, m, z, d, g, K=K)
+    steps = Steps.of(build_states(_memory_demos(x), "K", standardize=False), torch.float64)
+    draws = {k: torch.as_tensor(np.broadcast_to(v, (n_draws,) + np.shape(v)).copy(), dtype=torch.float64)
+             for k, v in g.items()}
+    post = regime_posterior(draws, {k: v[:1] for k, v in draws.items()}, steps, m._loglik,
+                            torch.Generator().manual_seed(rep))
+    return _rank(rng, np.array([_first_change(p) for p in post.paths[:, 0, :].numpy()]), _first_change(z))
 
 
 def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
@@ -354,7 +386,8 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
 
 
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
-SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("slds", sbc_slds, 60), ("activity", sbc_activity, 120),
+SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
+       ("slds", sbc_slds, 60), ("activity", sbc_activity, 120),
        ("activity-steps", sbc_activity_steps, 120))
 
 
@@ -464,7 +497,7 @@ def main(argv=None) -> int:
     sbc_recs = _load(sbc_log)
     sbc = {}
     for m, fn, size in SBC:
-        if m not in args.models or args.sbc <= 0:
+        if m.split("|")[0] not in args.models or args.sbc <= 0:
             continue
         have = {r["rep"] for r in sbc_recs if r["model"] == m}
         for rep in tqdm([r for r in range(args.sbc) if r not in have], desc=f"SBC {m}"):
