@@ -112,7 +112,7 @@ def score_jackknife(res, task) -> list[dict]:
     return rows
 
 
-def run_fit(model: str, cond: str, seed: int, demos: int) -> dict:
+def run_fit(model: str, cond: str, seed: int, demos: int, overrides: dict | None = None) -> dict:
     from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS
     from tscdl_bayes.config import load_model
     from tscdl_bayes.data.synthetic import synthesize
@@ -124,7 +124,8 @@ def run_fit(model: str, cond: str, seed: int, demos: int) -> dict:
         seg.fit(task.demos)
         rows, f1 = score_jackknife(seg.result_, task), float("nan")
     else:
-        seg = load_model(model).build(random_state=seed)
+        preset = load_model(model)
+        seg = (preset.with_overrides(overrides) if overrides else preset).build(random_state=seed)
         seg.fit(task.demos)
         rows, f1 = score_bayesian(seg, task)
     return {"model": model, "condition": cond, "seed": seed, "f1": f1, "rows": rows,
@@ -237,6 +238,10 @@ def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None
     return x
 
 
+#: the SVI fit of the AR-HMM and SLDS replicates (``--sbc-restarts``, ``--sbc-start``)
+SBC_FIT = {"restarts": 1, "init_start": "kmeans"}
+
+
 def _rank(rng, sims: np.ndarray, true: int) -> float:
     return (np.sum(sims < true) + rng.integers(0, np.sum(sims == true) + 1)) / len(sims)
 
@@ -248,7 +253,7 @@ def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
 
     rng = np.random.default_rng([13, rep])
     K, d = 4, 2
-    m = ARHMM(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+    m = ARHMM(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **SBC_FIT)
     z = _sticky_path(rng, m, K, n_frames - 1)
     x = _switching_ar(rng, m, z, d)
     space = build_states(_memory_demos(x), "K", standardize=False)
@@ -291,7 +296,7 @@ def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
 
     rng = np.random.default_rng([14, rep])
     K, d = 4, 2
-    m = SLDS(n_regimes=K, restarts=1, num_steps=400, min_steps=100, progress=False, random_state=rep)
+    m = SLDS(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **SBC_FIT)
     z = _sticky_path(rng, m, K, n_frames - 1)
     s = _switching_ar(rng, m, z, d)
     r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
@@ -455,8 +460,13 @@ def main(argv=None) -> int:
                     help="last seed first (a second process on the same --out then meets the first in the middle)")
     ap.add_argument("--sbc", type=int, default=30, help="SBC replicates per model (0: skip)")
     ap.add_argument("--sbc-draws", type=int, default=99)
+    ap.add_argument("--sbc-restarts", type=int, default=1, help="SVI restarts of the arhmm and slds replicates")
+    ap.add_argument("--sbc-start", default="kmeans", choices=("kmeans", "temporal", "mixed"),
+                    help="the arhmm and slds replicates' init_start")
     ap.add_argument("--out", type=Path, default=Path("calibration-out"))
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a preset value for the coverage fits (records go to --out; use a fresh one)")
     ap.add_argument("--tuning", action="store_true",
                     help="score the tuning seeds instead (for choosing defaults; never reported)")
     args = ap.parse_args(argv)
@@ -465,6 +475,10 @@ def main(argv=None) -> int:
     from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, set_threads
 
     _limits = set_threads(args.threads)  # noqa: F841
+    SBC_FIT.update(restarts=args.sbc_restarts, init_start=args.sbc_start)
+    from tscdl_bayes.cli.common import parse_overrides
+
+    overrides = parse_overrides(args.set)
     warnings.simplefilter("ignore")
     seeds = list((TUNING_SEEDS if args.tuning else HELD_OUT_SEEDS)[: args.seeds])
     if not args.tuning and set(seeds) & set(TUNING_SEEDS):
@@ -481,7 +495,7 @@ def main(argv=None) -> int:
             if (m, c, s) not in done and (m != "jackknife" or s in jk_seeds)]
     for m, c, s in tqdm([] if args.skip_coverage else jobs, desc="coverage fits"):
         try:
-            rec = run_fit(m, c, s, args.demos)
+            rec = run_fit(m, c, s, args.demos, overrides)
         except Exception as exc:  # one failed fit is reported, not a lost sweep
             print(f"{m} {c} seed {s}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             continue

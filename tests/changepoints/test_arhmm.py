@@ -367,3 +367,49 @@ def test_exported_globals_are_the_draws_behind_the_paths(tiny_space):
         np.testing.assert_array_equal(paths[:, i, :n].numpy(), post.paths[i])
     # and the draws differ from one another (the check above is not about one repeated draw)
     assert not np.allclose(g["A"][0][0], g["A"][0][1])
+
+
+def _short_first_regime(seed=0):
+    """60 steps of a 2-d switching drift: 3 steps of a drift (1.5, -1) first, then (−0.5, 0.8) for the rest."""
+    rng = np.random.default_rng(seed)
+    b = np.array([[1.5, -1.0], [-0.5, 0.8]])
+    z = np.r_[np.zeros(3, int), np.ones(57, int)]
+    x = np.zeros((61, 2))
+    for t, k in enumerate(z):
+        x[t + 1] = x[t] + b[k] + rng.normal(0.0, 0.05, size=2)
+    return x, z
+
+
+def test_temporal_start_keeps_a_short_distinct_first_regime():
+    """The bottom-up start in time (arhmm.init.temporal_labels), from single steps, gives the three first steps
+    their own regime and the rest one regime."""
+    from tscdl_bayes.changepoints.arhmm.init import temporal_labels
+
+    x, z = _short_first_regime()
+    X, Y = np.c_[x[:-1], np.ones(60)], x[1:]
+    lab = temporal_labels(X, Y, [(0, 60)], 4, chunk=1, a_scale=0.01, b_scale=1.0, noise_floor=1e-3)
+    assert adjusted_rand_score(z, lab) == pytest.approx(1.0)
+    assert lab.max() < 4 and lab[0] == 0  # regimes numbered in order of first appearance
+
+
+def _demos_of(x):
+    from tscdl_bayes.data.demo import DemoSet, Demonstration
+
+    return DemoSet([Demonstration(id="d1", kinematics=x, columns=("x", "y"))])
+
+
+def test_mixed_start_cycles_the_starts_and_bad_start_is_a_named_error():
+    from tscdl_bayes.errors import OptionError
+
+    m = ARHMM(init_start="mixed")
+    assert [m._start_of(r) for r in range(4)] == [("kmeans", 1), ("temporal", 1), ("temporal", 2), ("kmeans", 1)]
+    assert ARHMM()._start_of(5) == ("kmeans", 1)
+    x, _ = _short_first_regime()
+    space = build_states(_demos_of(x), "K", standardize=False)
+    with pytest.raises(OptionError, match="init_start"):
+        ARHMM(init_start="random", num_steps=5, progress=False).fit(space)
+    fit = ARHMM(n_regimes=4, init_start="mixed", restarts=3, num_steps=300, min_steps=50, progress=False,
+                random_state=0).fit(space)
+    post = fit.posterior(space, 20, seed=0)
+    first = [int(np.flatnonzero(p[1:] != p[:-1])[0]) + 1 for p in post.paths[0]]
+    assert np.mean(np.abs(np.array(first) - 3) <= 1) >= 0.9

@@ -14,6 +14,13 @@ SVI from random values finds poor local optima for a switching system; this give
    again. k-means cuts one regime's orbit into several spatial clusters with the same dynamics; this glues them back,
    so the SVI starts with about the right number of regimes and the rest at the prior, unused.
 
+``start = "temporal"`` replaces step 1 by a bottom-up start in time (:func:`temporal_labels`): pieces of one or
+two steps, neighbouring pieces merged while one regression beats two, then any two while more than K remain. It
+keeps a brief regime with dynamics of its own (a short first visit, two similar regimes told apart) that k-means
+on positions and the sticky hard EM absorb into a neighbour; the model's ``init_start = "mixed"`` cycles the
+restarts through both kinds of start and keeps the best ELBO (on the AR-HMM's simulation-based calibration the
+k-means start alone reaches a lower ELBO than the true labels do on four of its five worst replicates).
+
 Everything works on the sufficient statistics (n, X'X, X'Y, diag Y'Y) of each regime, with X = [x(t), 1], Y = x(t+1),
 so a merge costs one (d+1)-square eigendecomposition and no pass over the data.
 """
@@ -178,6 +185,69 @@ def viterbi_steps(loglik: np.ndarray, bounds: list[tuple[int, int]], used: np.nd
     return np.concatenate([path[i, : hi - lo] for i, (lo, hi) in enumerate(bounds)])
 
 
+def temporal_labels(X: np.ndarray, Y: np.ndarray, bounds: list[tuple[int, int]], K: int, *, chunk: int,
+                    a_scale: float, b_scale: float, noise_floor: float) -> np.ndarray:
+    """A bottom-up start in time (``start = "temporal"``): every demo's steps cut into chunks of ``chunk`` steps,
+    then neighbouring pieces of a demo merged while one Bayesian linear regression beats two (the evidence gain of
+    step 4, best first), then any two pieces while more than K remain or a merge gains. Unlike k-means on positions
+    it keeps a short piece with dynamics of its own (a brief first regime) when no merge explains it. Returns the
+    regime of every step, < K, in order of first appearance."""
+    d = Y.shape[1]
+    piece = np.empty(len(X), dtype=np.int64)
+    demo_pieces = []
+    n_p = 0
+    for lo, hi in bounds:
+        ids = []
+        for a in range(lo, hi, max(1, int(chunk))):
+            piece[a : min(a + chunk, hi)] = n_p
+            ids.append(n_p)
+            n_p += 1
+        demo_pieces.append(ids)
+    st = _Stats.of(X, Y, piece, n_p)
+    kw = dict(a_scale=a_scale, b_scale=b_scale, floor=noise_floor)
+    ev = np.array([blr_regime(*st.pick(k), **kw)[2] for k in range(n_p)])
+
+    def gain(a, b):
+        n_ab, *rest = st.merged(a, b)
+        return blr_regime(n_ab, *rest, **kw)[2] + 0.5 * d * math.log(max(n_ab, 2.0)) - ev[a] - ev[b]
+
+    def absorb(a, b):  # piece b joins piece a
+        st.n[a] += st.n[b]
+        st.G[a] += st.G[b]
+        st.XY[a] += st.XY[b]
+        st.YY[a] += st.YY[b]
+        ev[a] = blr_regime(*st.pick(a), **kw)[2]
+        piece[piece == b] = a
+
+    # 1. neighbours within a demo, best gain first, while one gains
+    for ids in demo_pieces:
+        gains = [gain(ids[i], ids[i + 1]) for i in range(len(ids) - 1)]
+        while gains and max(gains) > 0:
+            i = int(np.argmax(gains))
+            absorb(ids[i], ids[i + 1])
+            del ids[i + 1], gains[i]
+            if i < len(gains):
+                gains[i] = gain(ids[i], ids[i + 1])
+            if i > 0:
+                gains[i - 1] = gain(ids[i - 1], ids[i])
+    # 2. any two pieces, while more than K remain or a merge gains
+    alive = [k for ids in demo_pieces for k in ids]
+    pair = {(a, b): gain(a, b) for i, a in enumerate(alive) for b in alive[i + 1 :]}
+    while len(alive) > 1:
+        (a, b), g = max(pair.items(), key=lambda kv: kv[1])
+        if g <= 0 and len(alive) <= K:
+            break
+        absorb(a, b)
+        alive.remove(b)
+        pair = {k: v for k, v in pair.items() if b not in k}
+        for c in alive:
+            if c != a:
+                pair[(min(a, c), max(a, c))] = gain(min(a, c), max(a, c))
+    order = list(dict.fromkeys(piece.tolist()))
+    remap = {k: i for i, k in enumerate(order)}
+    return np.array([remap[k] for k in piece.tolist()], dtype=np.int64)
+
+
 def initial_regimes(
     windows_X: np.ndarray,
     bounds: list[tuple[int, int]],
@@ -192,8 +262,11 @@ def initial_regimes(
     em_iters: int = 5,
     merge: bool = True,
     seed: int | None = 0,
+    start: str = "kmeans",
+    chunk: int = 3,
 ) -> RegimeInit:
-    """Steps 1-4 of the module docstring.
+    """Steps 1-4 of the module docstring (``start = "kmeans"``), or with step 1 replaced by
+    :func:`temporal_labels` (``start = "temporal"``, pieces of ``chunk`` steps).
 
     ``windows_X`` are the rows (x(t), x(t+1)) of ``stack_windows(space, 2, "forward")``; ``bounds`` the (start, stop)
     rows of each demo in them.
@@ -205,8 +278,13 @@ def initial_regimes(
     Y = windows_X[:, d:]
     N = len(X)
     K = n_regimes
-    n_clusters = int(min(K, max(1, N // max(2, d + 1)), N))
-    labels = KMeans(n_clusters=n_clusters, n_init=3, random_state=seed).fit_predict(windows_X)
+    if start == "temporal":
+        labels = temporal_labels(X, Y, bounds, K, chunk=chunk, a_scale=a_scale, b_scale=b_scale,
+                                 noise_floor=noise_floor)
+        n_clusters = int(labels.max()) + 1
+    else:
+        n_clusters = int(min(K, max(1, N // max(2, d + 1)), N))
+        labels = KMeans(n_clusters=n_clusters, n_init=3, random_state=seed).fit_predict(windows_X)
     used = np.zeros(K, dtype=bool)
     used[:n_clusters] = True
 

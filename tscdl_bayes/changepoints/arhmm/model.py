@@ -68,7 +68,7 @@ def _fit_restart(r: int, seed: int, est: "ARHMM", space: StateSpace, steps: Step
     """Restart ``r`` of the SVI fit, a job of its own (``inference.svi.best_of``): the initialisation from this
     restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``."""
     seed_everything(seed)
-    init = est._initial(space, seed % (2**31))
+    init = est._initial(space, seed % (2**31), restart=r)
     ref = est._register_params(init, est._torch_dtype())
     try:
         fit = run_svi(
@@ -122,6 +122,10 @@ class ARHMM(ChangepointModel):
     num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
     restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
     init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm/init.py``)
+    init_start : where the initialisation starts: ``"kmeans"`` (k-means on positions), ``"temporal"`` (bottom-up
+        merges of single steps in time, ``arhmm.init.temporal_labels``) or ``"mixed"`` (restarts cycle through
+        k-means, temporal from single steps, temporal from pairs); one regime's model only (sub-states always start
+        from k-means)
     nuts_samples, nuts_warmup, nuts_max_tree_depth : NUTS settings
     dtype : ``"float32"`` (SVI speed) or ``"float64"``; posteriors are always computed in float64
     progress : show progress bars (None: when interactive)
@@ -139,6 +143,7 @@ class ARHMM(ChangepointModel):
     sub_alpha = 1.0
     sub_kappa = 0.0
     init_regime_dwell = 30.0
+    init_start = "kmeans"  # (likewise for the start, stop 17)
 
     param_specs = {
         "substates": Int(lo=1), "sub_alpha": Float(gt=0), "sub_kappa": Float(ge=0), "init_regime_dwell": Float(gt=1),
@@ -147,7 +152,8 @@ class ARHMM(ChangepointModel):
         "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
         "inference": Choice("svi", "nuts"), "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0),
         "min_steps": Int(lo=0), "rtol": Float(ge=0), "restarts": Int(lo=1), "init_dwell": Float(gt=0),
-        "init_em_iters": Int(lo=0), "init_merge": Bool(), "nuts_samples": Int(lo=1), "nuts_warmup": Int(lo=0),
+        "init_em_iters": Int(lo=0), "init_merge": Bool(),
+        "init_start": Choice("kmeans", "temporal", "mixed"), "nuts_samples": Int(lo=1), "nuts_warmup": Int(lo=0),
         "nuts_max_tree_depth": Int(lo=1), "dtype": Choice("float32", "float64"), "progress": Optional(Bool()),
         "random_state": Optional(Int(lo=0)),
     }
@@ -181,6 +187,7 @@ class ARHMM(ChangepointModel):
         init_dwell: float = 10.0,
         init_em_iters: int = 5,
         init_merge: bool = True,
+        init_start: str = "kmeans",
         nuts_samples: int = 200,
         nuts_warmup: int = 200,
         nuts_max_tree_depth: int = 8,
@@ -214,6 +221,7 @@ class ARHMM(ChangepointModel):
         self.init_dwell = init_dwell
         self.init_em_iters = init_em_iters
         self.init_merge = init_merge
+        self.init_start = init_start
         self.nuts_samples = nuts_samples
         self.nuts_warmup = nuts_warmup
         self.nuts_max_tree_depth = nuts_max_tree_depth
@@ -357,7 +365,17 @@ class ARHMM(ChangepointModel):
         return out
 
     # -- initialisation ---------------------------------------------------------------------------------------------
-    def _initial(self, space: StateSpace, seed: int) -> RegimeInit:
+    def _start_of(self, restart: int) -> tuple[str, int]:
+        """(start, piece length) of restart ``restart``: ``init_start`` (temporal pieces of one step), or with
+        "mixed" the cycle k-means, temporal from single steps, temporal from pairs of steps (the best ELBO over the
+        restarts is kept, so more kinds of start can only raise it)."""
+        if self.init_start not in ("kmeans", "temporal", "mixed"):
+            raise OptionError("init_start", self.init_start, "one of kmeans, temporal, mixed", type(self).__name__)
+        if self.init_start == "mixed":
+            return (("kmeans", 1), ("temporal", 1), ("temporal", 2))[restart % 3]
+        return self.init_start, 1
+
+    def _initial(self, space: StateSpace, seed: int, restart: int = 0) -> RegimeInit:
         win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
         bounds = []
         for i in range(len(space.states)):
@@ -383,6 +401,8 @@ class ARHMM(ChangepointModel):
             em_iters=self.init_em_iters,
             merge=self.init_merge,
             seed=seed,
+            start=self._start_of(restart)[0],
+            chunk=self._start_of(restart)[1],
         )
 
     def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:

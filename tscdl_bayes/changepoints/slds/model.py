@@ -260,7 +260,7 @@ class SLDS(ARHMM):
     _POSITIVE = ARHMM._POSITIVE + ("r_scale", "C_scale", "d_scale")
 
     # -- initialisation ---------------------------------------------------------------------------------------------
-    def _initial(self, space: StateSpace, seed: int):
+    def _initial(self, space: StateSpace, seed: int, restart: int = 0):
         """The AR-HMM's initial regimes, plus a sensor-noise start ``init.r`` from the data's second differences.
 
         For a slowly varying latent path, y(t+1) - 2 y(t) + y(t-1) is dominated by the sensor noise, of variance
@@ -284,7 +284,7 @@ class SLDS(ARHMM):
             r = np.sqrt(np.maximum(r**2, resid.var(0)))
             space = dataclasses.replace(space, states=proj, n_kin=m, n_vis=0, columns=[f"s{j + 1}" for j in range(m)],
                                         mean=np.zeros(m), scale=np.ones(m))
-        init = super()._initial(space, seed)
+        init = super()._initial(space, seed, restart)
         init.r, init.C, init.offset = r, C, offset
         # the AR-HMM's residual sd holds the process noise plus about 2 r^2 of sensor noise
         r_lat = r if C is None else np.sqrt((C**2).T @ r**2)  # the sensor noise seen in latent coordinates
