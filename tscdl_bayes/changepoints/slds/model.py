@@ -125,6 +125,7 @@ class SLDS(ARHMM):
         init_dwell: float = 10.0,
         init_em_iters: int = 5,
         init_merge: bool = True,
+        init_start: str = "kmeans",
         nuts_samples: int = 200,
         nuts_warmup: int = 200,
         nuts_max_tree_depth: int = 8,
@@ -137,7 +138,8 @@ class SLDS(ARHMM):
             a_scale=a_scale, b_scale=b_scale, noise_scale=noise_scale, noise_spread=noise_spread,
             noise_floor=noise_floor, factor_scale=factor_scale, inference=inference, num_steps=num_steps, lr=lr,
             lr_final=lr_final, min_steps=min_steps, rtol=rtol, restarts=restarts, init_dwell=init_dwell,
-            init_em_iters=init_em_iters, init_merge=init_merge, nuts_samples=nuts_samples, nuts_warmup=nuts_warmup,
+            init_em_iters=init_em_iters, init_merge=init_merge, init_start=init_start, nuts_samples=nuts_samples,
+            nuts_warmup=nuts_warmup,
             nuts_max_tree_depth=nuts_max_tree_depth, dtype=dtype, progress=progress, random_state=random_state,
         )
         self.obs_noise_scale = obs_noise_scale
