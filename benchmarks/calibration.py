@@ -238,8 +238,17 @@ def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None
     return x
 
 
-#: the SVI fit of the AR-HMM and SLDS replicates (``--sbc-restarts``, ``--sbc-start``)
-SBC_FIT = {"restarts": 1, "init_start": "kmeans"}
+#: overrides of the AR-HMM and SLDS replicates' SVI restarts and start (``--sbc-restarts``, ``--sbc-start``); by
+#: default each replicate fits as its preset does
+SBC_FIT: dict = {}
+
+
+def _sbc_fit(preset: str) -> dict:
+    """The preset's restarts and start, overridden by ``SBC_FIT``."""
+    from tscdl_bayes.config import load_model
+
+    cp = load_model(preset).build().changepoints
+    return {"restarts": cp.restarts, "init_start": cp.init_start, **SBC_FIT}
 
 
 def _rank(rng, sims: np.ndarray, true: int) -> float:
@@ -253,7 +262,7 @@ def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
 
     rng = np.random.default_rng([13, rep])
     K, d = 4, 2
-    m = ARHMM(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **SBC_FIT)
+    m = ARHMM(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("arhmm"))
     z = _sticky_path(rng, m, K, n_frames - 1)
     x = _switching_ar(rng, m, z, d)
     space = build_states(_memory_demos(x), "K", standardize=False)
@@ -296,7 +305,7 @@ def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
 
     rng = np.random.default_rng([14, rep])
     K, d = 4, 2
-    m = SLDS(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **SBC_FIT)
+    m = SLDS(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("slds"))
     z = _sticky_path(rng, m, K, n_frames - 1)
     s = _switching_ar(rng, m, z, d)
     r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
@@ -460,9 +469,10 @@ def main(argv=None) -> int:
                     help="last seed first (a second process on the same --out then meets the first in the middle)")
     ap.add_argument("--sbc", type=int, default=30, help="SBC replicates per model (0: skip)")
     ap.add_argument("--sbc-draws", type=int, default=99)
-    ap.add_argument("--sbc-restarts", type=int, default=1, help="SVI restarts of the arhmm and slds replicates")
-    ap.add_argument("--sbc-start", default="kmeans", choices=("kmeans", "temporal", "mixed"),
-                    help="the arhmm and slds replicates' init_start")
+    ap.add_argument("--sbc-restarts", type=int, default=None,
+                    help="SVI restarts of the arhmm and slds replicates (default: their presets')")
+    ap.add_argument("--sbc-start", default=None, choices=("kmeans", "temporal", "mixed"),
+                    help="the arhmm and slds replicates' init_start (default: their presets')")
     ap.add_argument("--out", type=Path, default=Path("calibration-out"))
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -475,7 +485,8 @@ def main(argv=None) -> int:
     from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, set_threads
 
     _limits = set_threads(args.threads)  # noqa: F841
-    SBC_FIT.update(restarts=args.sbc_restarts, init_start=args.sbc_start)
+    SBC_FIT.update({k: v for k, v in (("restarts", args.sbc_restarts), ("init_start", args.sbc_start))
+                    if v is not None})
     from tscdl_bayes.cli.common import parse_overrides
 
     overrides = parse_overrides(args.set)
