@@ -31,6 +31,7 @@ with the coverage curves and the rank histograms) and a table on stdout.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -243,12 +244,19 @@ def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None
 SBC_FIT: dict = {}
 
 
-def _sbc_fit(preset: str) -> dict:
-    """The preset's restarts and start, overridden by ``SBC_FIT``."""
+@functools.lru_cache(maxsize=None)
+def _preset_fit(preset: str) -> tuple[int, str]:
+    """The preset's (restarts, init_start), read once."""
     from tscdl_bayes.config import load_model
 
     cp = load_model(preset).build().changepoints
-    return {"restarts": cp.restarts, "init_start": cp.init_start, **SBC_FIT}
+    return cp.restarts, cp.init_start
+
+
+def _sbc_fit(preset: str) -> dict:
+    """The preset's restarts and start, overridden by ``SBC_FIT``."""
+    restarts, start = _preset_fit(preset)
+    return {"restarts": restarts, "init_start": start, **SBC_FIT}
 
 
 def _rank(rng, sims: np.ndarray, true: int) -> float:

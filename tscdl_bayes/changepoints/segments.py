@@ -109,6 +109,11 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     name = "segments"
 
+    #: fits pickled before the shared count existed (stop 17) read these
+    steps = "free"
+    max_steps = 0
+    balance = 0.0
+
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
         "prune": Float(ge=0, lt=1),
@@ -323,7 +328,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return np.asarray(idx, dtype=int)
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
-        if getattr(self, "steps", "free") == "shared":
+        if self.steps == "shared":
             j, n = self._draw_steps(n_draws, seed)
             return {"n_segments": (n.astype(float), ()), "step_balance": (self.balance_grid_[j], ())}
         idx = self._draw_rates(n_draws, seed)
@@ -368,7 +373,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         Yw = self._whiten(Y)
         S = max(1, int(n_draws))
         rate_idx = self._draw_rates(S, seed)
-        shared = getattr(self, "steps", "free") == "shared"
+        shared = self.steps == "shared"
         bal, n_steps = self._draw_steps(S, seed) if shared else (None, None)
         base = 0 if seed is None else int(seed)
         frames, out_paths, p_trans, map_path = [], [], [], []

@@ -192,6 +192,13 @@ def partition_posterior(seg, D: int, q, prune: float = 0.0, backward: bool = Tru
     return PartitionPosterior(F, G, log_z, p_end, ptr, cand, death, map_ends, lp, ls)
 
 
+def _draw(s: np.ndarray, w: np.ndarray, rng: np.random.Generator) -> int:
+    """One entry of ``s`` drawn with log weights ``w`` (inverse CDF of one uniform)."""
+    p = np.exp(w - w.max())
+    p /= p.sum()
+    return int(s[min(int((np.cumsum(p) < rng.random()).sum()), len(s) - 1)])
+
+
 def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.random.Generator,
                      shape: float | None = None) -> np.ndarray:
     """One exact draw (of the kept segments' model) of the segment ends (0-based frames t after which a new segment
@@ -207,10 +214,7 @@ def partition_sample(seg, D: int, q: float, post: PartitionPosterior, rng: np.ra
         s = post.cand[post.ptr[t] : post.ptr[t + 1]]
         if len(s) == 0:
             break
-        w = Fx[s + 1] + score(s + 1, t) + (ls[t - s] if last else lp[t - s])
-        p = np.exp(w - w.max())
-        p /= p.sum()
-        s_draw = int(s[min(int((np.cumsum(p) < rng.random()).sum()), len(s) - 1)])
+        s_draw = _draw(s, Fx[s + 1] + score(s + 1, t) + (ls[t - s] if last else lp[t - s]), rng)
         if s_draw < 0:
             break
         ends.append(s_draw)
@@ -277,6 +281,13 @@ def log_compositions(T: int, D: int, k_max: int, a: float = 1.0) -> np.ndarray:
     return out
 
 
+def _ending_at(score, cand, ptr, t: int, D: int, alpha: np.ndarray):
+    """The kept segments ending at t, as their previous ends s, and each one's score plus log excess-length weight
+    under every balance of ``alpha``: (s (n,), (len(alpha), n))."""
+    s = cand[ptr[t] : ptr[t + 1]]
+    return s, score(s + 1, t)[None, :] + _log_excess_weight((t - s - D)[None, :], alpha[:, None])
+
+
 def counted_partition(seg, D: int, post: PartitionPosterior, k_max: int, alpha=(1.0,)) -> CountedPartition:
     """Forward tables for 0..k_max segments and each balance a of ``alpha``, over the kept segments of ``post``
     (from :func:`partition_posterior` on the same ``seg`` and D; its pruning decides which (start, end) pairs exist,
@@ -290,18 +301,13 @@ def counted_partition(seg, D: int, post: PartitionPosterior, k_max: int, alpha=(
     H = np.full((len(alpha), k_max + 1, T + 1), _NEG)
     H[:, 0, 0] = 0.0
     for t in range(T):
-        s = post.cand[post.ptr[t] : post.ptr[t + 1]]
-        if len(s) == 0:
-            continue
-        sc = score(s + 1, t)[None, None, :] + _log_excess_weight((t - s - D)[None, :], alpha[:, None])[:, None, :]
-        H[:, 1:, t + 1] = _lse(H[:, :-1, s + 1] + sc, axis=2)
+        s, sc = _ending_at(score, post.cand, post.ptr, t, D, alpha)
+        if len(s):
+            H[:, 1:, t + 1] = _lse(H[:, :-1, s + 1] + sc[:, None, :], axis=2)
     norm = np.stack([log_compositions(T, D, k_max, a) for a in alpha])
     return CountedPartition(H, norm, post.ptr, post.cand, alpha, int(D))
 
 
-def _counted_weights(score, table: CountedPartition, j: int, k: int, t: int):
-    s = table.cand[table.ptr[t] : table.ptr[t + 1]]
-    return s, table.H[j, k - 1, s + 1] + score(s + 1, t) + _log_excess_weight(t - s - table.D, table.alpha[j])
 
 
 def counted_sample(seg, table: CountedPartition, k: int, rng: np.random.Generator, j: int = 0) -> np.ndarray:
@@ -311,13 +317,12 @@ def counted_sample(seg, table: CountedPartition, k: int, rng: np.random.Generato
     if not np.isfinite(table.H[j, k, t + 1]):
         raise ValueError(f"no kept segmentation has {k} segments")
     ends = []
+    alpha = table.alpha[j : j + 1]
     while k > 1:
-        s, w = _counted_weights(score, table, j, k, t)
-        p = np.exp(w - w.max())
-        p /= p.sum()
-        s_draw = int(s[min(int((np.cumsum(p) < rng.random()).sum()), len(s) - 1)])
-        ends.append(s_draw)
-        t, k = s_draw, k - 1
+        s, sc = _ending_at(score, table.cand, table.ptr, t, table.D, alpha)
+        t = _draw(s, table.H[j, k - 1, s + 1] + sc[0], rng)
+        ends.append(t)
+        k -= 1
     return np.array(sorted(ends), dtype=int)
 
 
@@ -326,15 +331,14 @@ def counted_map(seg, table: CountedPartition, k: int, j: int = 0) -> np.ndarray:
     alpha[j]."""
     score = _as_score(seg)
     T = score.T
-    a = table.alpha[j]
     M = np.full((k + 1, T + 1), _NEG)
     M[0, 0] = 0.0
     back = np.full((k + 1, T), -2, dtype=np.int64)
     for t in range(T):
-        s = table.cand[table.ptr[t] : table.ptr[t + 1]]
+        s, sc = _ending_at(score, table.cand, table.ptr, t, table.D, table.alpha[j : j + 1])
         if len(s) == 0:
             continue
-        w = M[:-1, s + 1] + (score(s + 1, t) + _log_excess_weight(t - s - table.D, a))[None, :]
+        w = M[:-1, s + 1] + sc
         i = np.argmax(w, axis=1)
         M[1:, t + 1] = w[np.arange(k), i]
         back[1:, t] = s[i]

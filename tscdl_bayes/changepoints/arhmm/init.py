@@ -139,6 +139,14 @@ class RegimeInit:
         return first, trans, usage
 
 
+def _merge_gain(stats: _Stats, a: int, b: int, logev: np.ndarray, d: int, **blr) -> float:
+    """Evidence gain of one regime for the union of regimes a and b over two (step 4 of the module docstring: the
+    Bayesian-regression evidence plus a BIC term for the noise variances a merge saves)."""
+    n_ab, *rest = stats.merged(a, b)
+    _, _, ev_ab = blr_regime(n_ab, *rest, **blr)
+    return ev_ab + 0.5 * d * math.log(max(n_ab, 2.0)) - logev[a] - logev[b]
+
+
 def _fit_all(stats: _Stats, K: int, a_scale, b_scale, floor):
     fits = [blr_regime(*stats.pick(k), a_scale=a_scale, b_scale=b_scale, floor=floor) for k in range(K)]
     theta = np.stack([f[0] for f in fits])
@@ -208,8 +216,7 @@ def temporal_labels(X: np.ndarray, Y: np.ndarray, bounds: list[tuple[int, int]],
     ev = np.array([blr_regime(*st.pick(k), **kw)[2] for k in range(n_p)])
 
     def gain(a, b):
-        n_ab, *rest = st.merged(a, b)
-        return blr_regime(n_ab, *rest, **kw)[2] + 0.5 * d * math.log(max(n_ab, 2.0)) - ev[a] - ev[b]
+        return _merge_gain(st, a, b, ev, d, **kw)
 
     def absorb(a, b):  # piece b joins piece a
         st.n[a] += st.n[b]
@@ -263,7 +270,7 @@ def initial_regimes(
     merge: bool = True,
     seed: int | None = 0,
     start: str = "kmeans",
-    chunk: int = 3,
+    chunk: int = 1,
 ) -> RegimeInit:
     """Steps 1-4 of the module docstring (``start = "kmeans"``), or with step 1 replaced by
     :func:`temporal_labels` (``start = "temporal"``, pieces of ``chunk`` steps).
@@ -308,9 +315,7 @@ def initial_regimes(
             best, pair = 0.0, None
             for i, a in enumerate(ids):
                 for b in ids[i + 1 :]:
-                    n_ab, *rest = stats.merged(a, b)
-                    _, _, ev_ab = blr_regime(n_ab, *rest, a_scale=a_scale, b_scale=b_scale, floor=noise_floor)
-                    gain = ev_ab + 0.5 * d * math.log(max(n_ab, 2.0)) - logev[a] - logev[b]
+                    gain = _merge_gain(stats, a, b, logev, d, a_scale=a_scale, b_scale=b_scale, floor=noise_floor)
                     if gain > best:
                         best, pair = gain, (a, b)
             if pair is None:

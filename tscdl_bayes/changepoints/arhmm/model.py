@@ -376,6 +376,7 @@ class ARHMM(ChangepointModel):
         return self.init_start, 1
 
     def _initial(self, space: StateSpace, seed: int, restart: int = 0) -> RegimeInit:
+        start, chunk = self._start_of(restart)
         win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
         bounds = []
         for i in range(len(space.states)):
@@ -401,8 +402,8 @@ class ARHMM(ChangepointModel):
             em_iters=self.init_em_iters,
             merge=self.init_merge,
             seed=seed,
-            start=self._start_of(restart)[0],
-            chunk=self._start_of(restart)[1],
+            start=start,
+            chunk=chunk,
         )
 
     def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:
