@@ -257,6 +257,10 @@ class ARHMM(ChangepointModel):
             W = pyro.sample("W", dist.Normal(torch.zeros(d, r, dtype=dt), self.factor_scale).to_event(2))
         return A, b, sd, W
 
+    def _stickiness(self, K: int) -> np.ndarray:
+        """The pseudo-counts the transition rows get beyond alpha beta: kappa on the diagonal (the sticky prior)."""
+        return self.kappa * np.eye(K)
+
     def _sub_prior(self, dt) -> tuple[torch.Tensor, torch.Tensor]:
         """Dirichlet concentrations of every regime's sub-state rows (K, M, M) and entry law (K, M)."""
         K, M = self.n_regimes, self._M
@@ -278,7 +282,7 @@ class ARHMM(ChangepointModel):
         base = (self.alpha * stick_breaking(v)).clamp_min(1e-4)
         pi0 = pyro.sample("pi0", dist.Dirichlet(base))
         with pyro.plate("regimes", K):
-            P = pyro.sample("P", dist.Dirichlet(base + self.kappa * torch.eye(K, dtype=dt)))
+            P = pyro.sample("P", dist.Dirichlet(base + torch.as_tensor(self._stickiness(K), dtype=dt)))
             if M == 1:
                 A, b, sd, W = self._dynamics(d, r, dt)
             else:
@@ -375,8 +379,10 @@ class ARHMM(ChangepointModel):
             return (("kmeans", 1), ("temporal", 1), ("temporal", 2))[restart % 3]
         return self.init_start, 1
 
-    def _initial(self, space: StateSpace, seed: int, restart: int = 0) -> RegimeInit:
+    def _initial(self, space: StateSpace, seed: int, restart: int = 0, n_regimes: int | None = None) -> RegimeInit:
+        """The start of restart ``restart``, over ``n_regimes`` regimes (default: all K)."""
         start, chunk = self._start_of(restart)
+        K = self.n_regimes if n_regimes is None else int(n_regimes)
         win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
         bounds = []
         for i in range(len(space.states)):
@@ -384,7 +390,7 @@ class ARHMM(ChangepointModel):
             bounds.append((int(rows[0]), int(rows[-1]) + 1))
         if self._M > 1:
             return initial_substates(
-                win.X, bounds, space.dim, n_regimes=self.n_regimes, substates=self._M,
+                win.X, bounds, space.dim, n_regimes=K, substates=self._M,
                 regime_dwell=self.init_regime_dwell, a_scale=self.a_scale, b_scale=self.b_scale,
                 noise_floor=self.noise_floor, noise_rank=self._rank, dwell=self.init_dwell, em_iters=self.init_em_iters,
                 merge=self.init_merge, seed=seed,
@@ -393,7 +399,7 @@ class ARHMM(ChangepointModel):
             win.X,
             bounds,
             space.dim,
-            n_regimes=self.n_regimes,
+            n_regimes=K,
             a_scale=self.a_scale,
             b_scale=self.b_scale,
             noise_floor=self.noise_floor,
@@ -432,7 +438,7 @@ class ARHMM(ChangepointModel):
             "v_c1": v_c1,
             "v_c0": v_c0,
             "pi0_conc": base + first,
-            "P_conc": base[None, :] + self.kappa * np.eye(K) + trans,
+            "P_conc": base[None, :] + self._stickiness(K) + trans,
             "A_loc": init.A,
             "A_scale": np.where(used[:, None, None], np.clip(init.A_sd, 1e-5, self.a_scale), self.a_scale),
             "b_loc": init.b,
