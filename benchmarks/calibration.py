@@ -213,7 +213,8 @@ def _sticky_path(rng, m, K: int, n: int, globals_out: dict | None = None) -> np.
     beta = np.append(v, 1.0) * np.concatenate([[1.0], np.cumprod(1 - v)])
     base = np.maximum(m.alpha * beta, 1e-4)
     pi0 = rng.dirichlet(base)
-    P = np.stack([rng.dirichlet(base + m.kappa * np.eye(K)[k]) for k in range(K)])
+    extra = m._stickiness(K)  # kappa on the diagonal (and the SLDS's rest regime, when it has one)
+    P = np.stack([rng.dirichlet(base + extra[k]) for k in range(K)])
     z = np.zeros(n, dtype=int)
     z[0] = rng.choice(K, p=pi0 @ P)
     for t in range(1, n):
@@ -230,6 +231,10 @@ def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None
     A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
     b = rng.normal(0.0, m.b_scale, size=(K, d))
     sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
+    if getattr(m, "rest", 0) > 0:  # the SLDS's rest regime, the last of the model's K: a pause
+        if K != m.n_regimes:
+            raise ValueError("a model with a rest regime simulates all of its K regimes (pass K)")
+        A[-1], b[-1] = np.eye(d), 0.0
     x = np.zeros((len(z) + 1, d))
     x[0] = rng.normal(0.0, 1.0, size=d)
     for t, k in enumerate(z):
@@ -245,18 +250,18 @@ SBC_FIT: dict = {}
 
 
 @functools.lru_cache(maxsize=None)
-def _preset_fit(preset: str) -> tuple[int, str]:
-    """The preset's (restarts, init_start), read once."""
+def _preset_fit(preset: str) -> tuple[tuple[str, object], ...]:
+    """The preset's restarts and init_start (and the SLDS's rest regime), read once."""
     from tscdl_bayes.config import load_model
 
     cp = load_model(preset).build().changepoints
-    return cp.restarts, cp.init_start
+    keys = ("restarts", "init_start") + (("rest",) if hasattr(cp, "rest") else ())
+    return tuple((k, getattr(cp, k)) for k in keys)
 
 
 def _sbc_fit(preset: str) -> dict:
-    """The preset's restarts and start, overridden by ``SBC_FIT``."""
-    restarts, start = _preset_fit(preset)
-    return {"restarts": restarts, "init_start": start, **SBC_FIT}
+    """The preset's restarts, start (and rest regime), the first two overridden by ``SBC_FIT``."""
+    return {**dict(_preset_fit(preset)), **SBC_FIT}
 
 
 def _rank(rng, sims: np.ndarray, true: int) -> float:
@@ -315,7 +320,7 @@ def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
     K, d = 4, 2
     m = SLDS(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("slds"))
     z = _sticky_path(rng, m, K, n_frames - 1)
-    s = _switching_ar(rng, m, z, d)
+    s = _switching_ar(rng, m, z, d, K=K if m.rest > 0 else None)  # (the draws of a model without rest unchanged)
     r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
     y = s + rng.normal(0.0, 1.0, size=s.shape) * np.sqrt(r**2 + m.obs_noise_floor**2)
     space = build_states(_memory_demos(y), "K", standardize=False)

@@ -405,3 +405,40 @@ def test_exported_globals_are_the_draws_behind_the_paths(fitted):
     # the draws differ from one another (the check is not about one repeated draw), and so do their paths' inputs
     assert not np.allclose(g["A"][0][0], g["A"][0][1])
     assert not np.allclose(g["obs_noise_sd"][0][0], g["obs_noise_sd"][0][1])
+
+
+def test_the_rest_regime_is_a_cheap_pause_with_fixed_dynamics():
+    """``rest`` > 0: the last regime is a pause (A = I, b = 0 in every draw, the posterior mean and the export), every
+    other row puts ``rest`` pseudo-counts on it, and it has no self-transition bonus of its own."""
+    m = SLDS(n_regimes=4, kappa=50.0, rest=2.0)
+    extra = m._stickiness(4)
+    np.testing.assert_array_equal(np.diag(extra), [50.0, 50.0, 50.0, 2.0])
+    np.testing.assert_array_equal(extra[:3, 3], [2.0, 2.0, 2.0])
+    np.testing.assert_array_equal(SLDS(n_regimes=4, kappa=50.0)._stickiness(4), 50.0 * np.eye(4))
+    task = _noisy_task(2)
+    space = build_states(task.demos, "K")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SLDS(random_state=0, rest=2.0, **FAST).fit(space)
+    assert not model.init_.used[-1] and model.init_.A.shape[0] == FAST["n_regimes"]
+    g = model.global_draws(4, seed=1)
+    np.testing.assert_array_equal(g["A"][0][:, -1], np.broadcast_to(np.eye(2), (4, 2, 2)))
+    np.testing.assert_array_equal(g["b"][0][:, -1], np.zeros((4, 2)))
+    assert not np.allclose(g["A"][0][:, 0], np.eye(2))  # the motions' dynamics are still drawn
+    mean = model._mean_globals()
+    np.testing.assert_array_equal(mean["A"][0, -1].numpy(), np.eye(2))
+    # the model's draws put some mass on pauses (the dwell frames), and the posterior keeps its contract
+    post = model.posterior(space, n_draws=8, seed=0)
+    assert post.paths[0].shape == (8, len(space.states[0]) - 1)
+    assert any((p == FAST["n_regimes"] - 1).any() for p in post.paths)
+    clone = pickle.loads(pickle.dumps(model))
+    assert clone.rest == 2.0
+    again = clone.posterior(space, n_draws=4, seed=3).paths[0]
+    assert np.array_equal(again, model.posterior(space, n_draws=4, seed=3).paths[0])
+
+
+def test_an_old_slds_pickle_without_the_rest_option_reads_no_rest():
+    model = SLDS(n_regimes=3)
+    del model.__dict__["rest"]  # a fit.pkl written before the option existed
+    clone = pickle.loads(pickle.dumps(model))
+    assert clone.rest == 0.0 and np.array_equal(clone._stickiness(3), 50.0 * np.eye(3))

@@ -13,6 +13,13 @@ to the recorded states. This model keeps both apart::
     y(t) = s(t) + v_t,                      v_t ~ N(0, R)        (C = I: the latent and the recorded dimensions agree)
     y(t) = C s(t) + d + v_t                 with ``latent_dim`` = m < n: C (n x m), d ~ N(0, emission_scale^2)
 
+With ``rest`` = c > 0 (the preset's c = 1) the last regime is a pause: A = I, b = 0 (its process noise learned),
+every other row P_k ~ Dir(alpha beta + kappa e_k + c e_rest), and the pause's own row Dir(alpha beta + c e_rest).
+A stop between two motions (the synthetic task's dwell on a target, a grasp) is then a short visit to the pause,
+not a motion that starts one frame early: without it, under sensor noise the stop's frame goes to the next motion
+in nearly every draw (the likelihood prefers that by up to 12 nats on the synthetic task) and the intervals miss
+the labelled frame; with it the draws share out between the two readings.
+
 The regimes and the latent path are summed out by a moment-matching switching Kalman filter
 (:mod:`tscdl_bayes.changepoints.slds.inference`): GPB2 (K^2 Kalman updates per step) or IMM (K per step,
 ``filter="imm"``), a few hundredths of a nat from the exact marginal likelihood on small problems and exact as
@@ -59,6 +66,16 @@ def frames_of(x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
     return y, frame_mask
 
 
+def _with_rest(init, noise_scale: float):
+    """``init`` (a :class:`RegimeInit` over K - 1 regimes) with an unused K-th regime at the prior's centre."""
+    d = init.A.shape[-1]
+    pad = lambda a, v: None if a is None else np.concatenate([a, np.full((1,) + a.shape[1:], v, dtype=float)])
+    A = np.concatenate([init.A, np.eye(d)[None]])
+    return dataclasses.replace(init, A=A, b=pad(init.b, 0.0), sd=pad(init.sd, noise_scale), W=pad(init.W, 0.0),
+                               used=np.append(init.used, False), A_sd=pad(init.A_sd, 0.0), b_sd=pad(init.b_sd, 0.0),
+                               n=pad(init.n, 0.0))
+
+
 class SLDS(ARHMM):
     """Switching linear dynamical system with a latent state (module docstring) behind the change-point contract.
 
@@ -79,6 +96,11 @@ class SLDS(ARHMM):
         blocks at once: the Python loop is ``svi_block + svi_burn_in`` steps long whatever the demo length, so a step
         costs time linear in the frames. Each block's first regime is drawn from beta (the regimes' base weights),
         a demo's first block from pi0 P. 0: whole sequences
+    rest : with a value > 0, the last regime is a pause (A = I, b = 0, its process noise learned) that every other
+        regime can enter: ``rest`` pseudo-counts on it in every transition row, and ``rest`` instead of kappa on its
+        own stay.
+        A stop between two motions (a dwell on a target, a grasp) then costs two switches of a cheap kind instead of
+        being read as the next motion starting early. 0 (default): no pause regime
 
     Fitted attributes: as the AR-HMM's; ``params_`` also holds ``r_loc``/``r_scale`` (log sensor-noise sd).
     """
@@ -88,8 +110,11 @@ class SLDS(ARHMM):
     param_specs = {  # the AR-HMM's, plus the sensor noise, the emission and the SVI filter
         "obs_noise_scale": Float(gt=0), "obs_noise_spread": Float(gt=0), "obs_noise_floor": Float(ge=0),
         "s0_scale": Float(gt=0), "latent_dim": Int(lo=0), "emission_scale": Float(gt=0),
-        "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0),
+        "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0), "rest": Float(ge=0),
     }
+
+    #: fits pickled before the option existed have no rest regime
+    rest = 0.0
 
     def __init__(
         self,
@@ -115,6 +140,7 @@ class SLDS(ARHMM):
         filter: str = "imm",
         svi_block: int = 10,
         svi_burn_in: int = 4,
+        rest: float = 0.0,
         inference: str = "svi",
         num_steps: int = 1000,
         lr: float = 0.05,
@@ -151,6 +177,7 @@ class SLDS(ARHMM):
         self.filter = filter
         self.svi_block = svi_block
         self.svi_burn_in = svi_burn_in
+        self.rest = rest
 
     # -- the model --------------------------------------------------------------------------------------------------
     def _noise_cov(self, sd, W):
@@ -172,6 +199,40 @@ class SLDS(ARHMM):
         return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), C=C, d=dvec,
                    **kw)
 
+    # -- the rest regime ---------------------------------------------------------------------------------------------
+    def _stickiness(self, K: int) -> np.ndarray:
+        """The sticky prior's pseudo-counts; with ``rest`` > 0 every other row also gets ``rest`` on the last regime
+        (a pause can follow any motion) and the rest row gets ``rest`` instead of kappa on its own stay: no
+        stickiness, so one-frame stops are cheap, but not the near-zero pseudo-count of the last stick either,
+        which would forbid a long hold (how long pauses last comes from the data)."""
+        out = super()._stickiness(K)
+        if self.rest > 0:
+            out[:-1, -1] += self.rest
+            out[-1, -1] = self.rest
+        return out
+
+    def _pin_rest(self, A: torch.Tensor, b: torch.Tensor):
+        """With ``rest`` > 0 the last regime is a pause, s(t+1) = s(t) + w: A = I and b = 0 there (regime axis -3 of
+        A, -2 of b); its process noise stays learned. Otherwise A and b unchanged."""
+        if not self.rest > 0 or A is None:
+            return A, b
+        m = A.shape[-1]
+        eye = torch.eye(m, dtype=A.dtype).expand(A.shape[:-3] + (1, m, m))
+        A = torch.cat([A[..., :-1, :, :], eye], dim=-3)
+        b = torch.cat([b[..., :-1, :], torch.zeros_like(b[..., -1:, :])], dim=-2)
+        return A, b
+
+    def _draw_globals(self, n_draws: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        g = super()._draw_globals(n_draws, rng)
+        g["A"], g["b"] = self._pin_rest(g["A"], g["b"])
+        return g
+
+    def _mean_globals(self) -> dict[str, torch.Tensor] | None:
+        g = super()._mean_globals()
+        if g is not None:
+            g["A"], g["b"] = self._pin_rest(g["A"], g["b"])
+        return g
+
     def _latent(self, n: int) -> int:
         """m, the latent dimension, for n observed dimensions."""
         m = int(self.latent_dim or n)
@@ -189,7 +250,7 @@ class SLDS(ARHMM):
         base = (self.alpha * stick_breaking(v)).clamp_min(1e-4)
         pi0 = pyro.sample("pi0", dist.Dirichlet(base))
         with pyro.plate("regimes", K):
-            P = pyro.sample("P", dist.Dirichlet(base + self.kappa * torch.eye(K, dtype=dt)))
+            P = pyro.sample("P", dist.Dirichlet(base + torch.as_tensor(self._stickiness(K), dtype=dt)))
             A = pyro.sample("A", dist.Normal(torch.eye(d, dtype=dt), self.a_scale).to_event(2))
             b = pyro.sample("b", dist.Normal(torch.zeros(d, dtype=dt), self.b_scale).to_event(1))
             loc = torch.full((d,), math.log(self.noise_scale), dtype=dt)
@@ -197,6 +258,7 @@ class SLDS(ARHMM):
             W = None
             if rank:
                 W = pyro.sample("W", dist.Normal(torch.zeros(d, rank, dtype=dt), self.factor_scale).to_event(2))
+        A, b = self._pin_rest(A, b)
         r_loc = torch.full((n,), math.log(self.obs_noise_scale), dtype=dt)
         r = pyro.sample("r_sd", dist.LogNormal(r_loc, self.obs_noise_spread).to_event(1))
         C = dvec = None
@@ -286,7 +348,10 @@ class SLDS(ARHMM):
             r = np.sqrt(np.maximum(r**2, resid.var(0)))
             space = dataclasses.replace(space, states=proj, n_kin=m, n_vis=0, columns=[f"s{j + 1}" for j in range(m)],
                                         mean=np.zeros(m), scale=np.ones(m))
-        init = super()._initial(space, seed, restart)
+        if self.rest > 0:  # the start labels motions with K - 1 regimes; the last one, the pause, starts unused
+            init = _with_rest(super()._initial(space, seed, restart, n_regimes=self.n_regimes - 1), self.noise_scale)
+        else:
+            init = super()._initial(space, seed, restart)
         init.r, init.C, init.offset = r, C, offset
         # the AR-HMM's residual sd holds the process noise plus about 2 r^2 of sensor noise
         r_lat = r if C is None else np.sqrt((C**2).T @ r**2)  # the sensor noise seen in latent coordinates
