@@ -23,3 +23,41 @@ def test_cli_run_and_segment_with_the_latent_state_slds(tmp_path):
     assert cli(["segment", str(new), "--fit", str(out), "--out", str(tmp_path / "seg")]) == 0
     seg_frames = (tmp_path / "seg" / "frames.csv").read_text().splitlines()
     assert len(seg_frames) > 1 and seg_frames[0] == "demo,frame,regime,p_transition"
+
+
+#: the first held-out seed of benchmarks/calibration.py (HELD_OUT_SEEDS): no default was chosen on it
+HELD_OUT_SEED = 100
+
+
+def _sensor_noise_scores(rest: float):
+    import warnings
+
+    from tscdl_bayes.config import load_model
+    from tscdl_bayes.data.synthetic import synthesize
+    from tscdl_bayes.metrics import boundary_scores_many, interval_scores
+
+    task = synthesize(6, seed=HELD_OUT_SEED, sensor_noise=0.25)
+    seg = load_model("slds").with_overrides({"changepoints.rest": rest}).build(random_state=HELD_OUT_SEED,
+                                                                                progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = seg.fit(task.demos).result_
+    ids = task.demos.ids
+    rows = {d: result.transitions_for(d, 0.5) for d in ids}
+    truth = [task.truth[d] for d in ids]
+    frames = [[t.frame for t in rows[d]] for d in ids]
+    cov = interval_scores(truth, frames, [[t.t_lo for t in rows[d]] for d in ids],
+                          [[t.t_hi for t in rows[d]] for d in ids], tol=3)
+    return boundary_scores_many(truth, frames, tol=3).f1, cov.n_covered / cov.n_true, cov.mean_width
+
+
+@pytest.mark.slow
+def test_the_pause_regime_puts_the_dwell_frames_inside_the_intervals_under_sensor_noise():
+    """Issue 13's condition on a held-out seed: under sensor noise, without the pause regime the dwell on a target is
+    read as the next reach starting one frame early in nearly every draw, so the 90% intervals miss the labelled
+    frame; with the preset's pause they cover it (20 seeds: README "Measured figures"), at the same F1."""
+    f1_rest, cov_rest, width_rest = _sensor_noise_scores(1.0)
+    f1_none, cov_none, _ = _sensor_noise_scores(0.0)
+    assert f1_rest >= 0.95 and f1_none >= 0.95, (f1_rest, f1_none)
+    assert cov_rest >= 0.85 and width_rest <= 6.0, (cov_rest, width_rest)
+    assert cov_none < cov_rest, (cov_none, cov_rest)
