@@ -7,9 +7,10 @@ about 161 frames per demo and times, from each model's own initialisation, a fix
 * the latent-state SLDS (``changepoints/slds/``): the IMM switching Kalman filter on time blocks (10 counted frames,
   4 of burn-in): a Python loop of 14 steps whatever the length, each over every block at once, O(frames K d^3).
 
-Both at the default truncation K = 10, diagonal noise, one restart. It prints ms per step, us per frame-step, the
-ratio SLDS / AR-HMM per step (goal <= 5), and the log-log slope of each model's ms/step against frames (1 means
-linear). Run: ``.venv/bin/python benchmarks/slds_scale.py`` (a few minutes on 2 cores); ``--quick`` for a smoke run.
+Both at the default truncation K = 10, diagonal noise, one restart; the SLDS with the preset's pause regime
+(rest = 1, one of the K). It prints ms per step, us per frame-step, the ratio SLDS / AR-HMM per step (goal <= 5),
+and the log-log slope of each model's ms/step against frames (1 means linear). Run:
+``.venv/bin/python benchmarks/slds_scale.py`` (a few minutes on 2 cores); ``--quick`` for a smoke run.
 Not a test (pytest collects only test_*.py).
 """
 
@@ -60,7 +61,7 @@ def _row(frames: int, dim: int, args) -> dict:
     space = _space(frames, dim)
     n_frames = int(space.lengths.sum())
     ar = _ms_per_step(ARHMM(restarts=1, progress=False, random_state=0), space, args.timed_steps)
-    sl = _ms_per_step(SLDS(restarts=1, progress=False, random_state=0), space, args.timed_steps)
+    sl = _ms_per_step(SLDS(restarts=1, rest=1.0, progress=False, random_state=0), space, args.timed_steps)
     return {"frames": n_frames, "demos": len(space.ids), "dim": dim, "arhmm": ar, "slds": sl,
             "ar_us": 1000.0 * ar / n_frames, "sl_us": 1000.0 * sl / n_frames, "ratio": sl / ar}
 
