@@ -329,6 +329,39 @@ def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
     return _rank(rng, np.array([_first_change(p) for p in post.paths[0]]), _first_change(z))
 
 
+def sbc_slds_known_globals(rep: int, n_frames: int, n_draws: int) -> float:
+    """The SLDS's SBC with the globals fixed at their true values: the data sets of :func:`sbc_slds` (same streams),
+    the paths drawn by the model's own GPB2 pairwise chain and FFBS (``SLDS._chain``) under the simulated pi0, P, A,
+    b, Q and R. It tests the moment-matched path posterior and the frame convention apart from the inference of the
+    globals."""
+    import torch
+
+    from tscdl_bayes.changepoints.arhmm.emission import Steps
+    from tscdl_bayes.changepoints.slds import SLDS
+    from tscdl_bayes.changepoints.slds.model import frames_of
+    from tscdl_bayes.inference.hmm import hmm_sample_paths
+    from tscdl_bayes.states import build_states
+
+    rng = np.random.default_rng([14, rep])
+    K, d = 4, 2
+    m = SLDS(n_regimes=K, progress=False, random_state=rep, **_sbc_fit("slds"))
+    g: dict = {}
+    z = _sticky_path(rng, m, K, n_frames - 1, g)
+    s = _switching_ar(rng, m, z, d, g, K=K)
+    r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
+    y = s + rng.normal(0.0, 1.0, size=s.shape) * np.sqrt(r**2 + m.obs_noise_floor**2)
+    g["r_sd"] = r
+    steps = Steps.of(build_states(_memory_demos(y), "K", standardize=False), torch.float64)
+    draws = {k: torch.as_tensor(np.broadcast_to(v, (n_draws,) + np.shape(v)).copy(), dtype=torch.float64)
+             for k, v in g.items()}
+    draws.update(W=None, C=None, d=None)
+    frames, frame_mask = frames_of(steps.x_prev, steps.x_next, steps.mask)
+    with torch.no_grad():
+        init, trans, ll, _ = m._chain(draws, frames, frame_mask)
+        paths = hmm_sample_paths(init, trans, ll, 1, steps.mask, generator=torch.Generator().manual_seed(rep)).paths[0]
+    return _rank(rng, np.array([_first_change(p) for p in paths[:, 0, :].numpy()]), _first_change(z))
+
+
 def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     """One SBC replicate of ``activity``'s change-point posterior (``inference.partition``), on its own prior.
 
@@ -414,7 +447,7 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
 
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
 SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
-       ("slds", sbc_slds, 60), ("activity", sbc_activity, 120),
+       ("slds", sbc_slds, 60), ("slds|known globals", sbc_slds_known_globals, 60), ("activity", sbc_activity, 120),
        ("activity-steps", sbc_activity_steps, 120))
 
 
