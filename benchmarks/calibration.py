@@ -554,14 +554,20 @@ def main(argv=None) -> int:
     jk_seeds = set(seeds[: args.jackknife_seeds])
     jobs = [(m, c, s) for s in (seeds[::-1] if args.reverse else seeds) for c in conditions for m in models
             if (m, c, s) not in done and (m != "jackknife" or s in jk_seeds)]
+    def finished_elsewhere(key) -> bool:  # another process on the same --out (e.g. --reverse) has logged it
+        return any((r["model"], r["condition"], r["seed"]) == key for f in args.out.glob("fits*.jsonl")
+                   for r in _load(f))
+
     for m, c, s in tqdm([] if args.skip_coverage else jobs, desc="coverage fits"):
+        if finished_elsewhere((m, c, s)):
+            continue
         try:
             rec = run_fit(m, c, s, args.demos, overrides)
         except Exception as exc:  # one failed fit is reported, not a lost sweep
             print(f"{m} {c} seed {s}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             continue
         _append(log, rec)
-        records.append(rec)
+    records = [r for f in sorted(args.out.glob("fits*.jsonl")) for r in _load(f)]  # ours and any other process's
     unique = {}
     for r in records:  # two processes may have fitted the same task; same seed, same result: keep one
         unique.setdefault((r["model"], r["condition"], r["seed"]), r)
