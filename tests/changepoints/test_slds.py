@@ -409,7 +409,7 @@ def test_exported_globals_are_the_draws_behind_the_paths(fitted):
 
 def test_the_rest_regime_is_a_cheap_pause_with_fixed_dynamics():
     """``rest`` > 0: the last regime is a pause (A = I, b = 0 in every draw, the posterior mean and the export), every
-    other row puts ``rest`` pseudo-counts on it, and it has no self-transition bonus of its own."""
+    other row puts ``rest`` pseudo-counts on it, and its own stay gets ``rest`` instead of the sticky kappa."""
     m = SLDS(n_regimes=4, kappa=50.0, rest=2.0)
     extra = m._stickiness(4)
     np.testing.assert_array_equal(np.diag(extra), [50.0, 50.0, 50.0, 2.0])

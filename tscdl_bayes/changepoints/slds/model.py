@@ -98,9 +98,8 @@ class SLDS(ARHMM):
         a demo's first block from pi0 P. 0: whole sequences
     rest : with a value > 0, the last regime is a pause (A = I, b = 0, its process noise learned) that every other
         regime can enter: ``rest`` pseudo-counts on it in every transition row, and ``rest`` instead of kappa on its
-        own stay.
-        A stop between two motions (a dwell on a target, a grasp) then costs two switches of a cheap kind instead of
-        being read as the next motion starting early. 0 (default): no pause regime
+        own stay. A stop between two motions (a dwell on a target, a grasp) then costs two switches of a cheap kind
+        instead of being read as the next motion starting early. 0 (default): no pause regime
 
     Fitted attributes: as the AR-HMM's; ``params_`` also holds ``r_loc``/``r_scale`` (log sensor-noise sd).
     """
