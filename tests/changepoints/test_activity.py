@@ -171,3 +171,26 @@ def test_shared_steps_preset_loads_and_bad_steps_is_a_named_error():
     assert seg.changepoints.steps == "shared"
     with pytest.raises((OptionError, ValueError), match="steps"):
         ContextSegments(steps="some").fit(build_states(periodic_task(n_demos=2), "K"))
+
+
+@pytest.mark.parametrize("model", [ContextSegments, ActivityHSMM])
+def test_demos_too_short_for_the_minimum_duration_are_flagged(model):
+    """On demos that hold fewer than four minimum durations (the paper's synthetic task: 45 frames, no repetition,
+    so the fallback context width) the activity models say so in one line, as a UserWarning and in their
+    diagnostics, which the run's printout shows; on the periodic task, long enough, they stay quiet."""
+    import warnings
+
+    from tscdl_bayes.data.synthetic import synthesize
+    from tscdl_bayes.report.outputs import describe_run
+
+    space = build_states(synthesize(4, seed=0).demos, "K")
+    with pytest.warns(UserWarning, match=r"holds at most 2 segments .* pick --model slds or arhmm"):
+        fit = model(random_state=0).fit(space)
+    assert "holds at most 2 segments" in fit.diagnostics_["warning"]
+    summary = {"model": "activity", "n_demos": 4, "n_transitions": 0, "n_surviving_clusters": 0, "n_clusters": 0,
+               "files": [], "diagnostics": {"changepoints": fit.diagnostics_}}
+    assert "warning: " + fit.diagnostics_["warning"] in describe_run(summary, Path("out"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = model(random_state=0).fit(build_states(periodic_task(), "K"))
+    assert "warning" not in quiet.diagnostics_

@@ -30,6 +30,7 @@ x(t), the last frame before the regime changes (paper Section III-A).
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 from scipy.special import digamma, logsumexp
@@ -93,6 +94,21 @@ class ContextStatistics:
         # whitened principal axes: unit variance on each kept axis
         self.axes_ = vt[:keep].T / np.maximum(s[:keep] / np.sqrt(len(z)), 1e-8)
         return self._statistics(space)
+
+    def _short_demo_warning(self, lengths: list[int], wanted: int) -> str | None:
+        """One line (also issued as a UserWarning) when the minimum duration leaves a typical demo room for at most
+        three segments, or was cut to half the shortest demo: such demos are out of this model's domain (short
+        steps without repetition, such as the paper's synthetic task), and it would find about one change per demo.
+        None otherwise."""
+        D, L = int(self.duration_), int(np.median(lengths))
+        if L // max(D, 1) >= 4 and D >= wanted:
+            return None
+        msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "
+               f"median demo of {L} frames holds at most {L // max(D, 1)} segments and steps shorter than {D} frames "
+               f"merge; for short steps pick --model slds or arhmm, or lower changepoints.context and "
+               f"changepoints.min_duration")
+        warnings.warn(msg, UserWarning, stacklevel=3)
+        return msg
 
     def _refine(self, path: np.ndarray, cum: np.ndarray, rng: np.random.Generator, p_acc: np.ndarray) -> np.ndarray:
         """Move each change of a sampled path to a frame drawn from its exact local posterior: the change k -> j
@@ -277,8 +293,9 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         Y = self._fit_statistics(space)
         # a context window that straddles two activities mixes them for about one width; a regime must outlast
         # that, or the mixed windows become a "transition regime" of their own
-        self.duration_ = int(self.min_duration) if self.min_duration > 0 else 2 * int(self.width_)
-        self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
+        wanted = int(self.min_duration) if self.min_duration > 0 else 2 * int(self.width_)
+        self.duration_ = max(1, min(wanted, int(min(len(y) for y in Y)) // 2 or 1))
+        short = self._short_demo_warning([len(y) for y in Y], wanted)
         self.power_ = 1.0 / self.width_ if self.power <= 0 else float(self.power)
         rng = np.random.default_rng(self.random_state)
         fits, bounds = {}, {}
@@ -308,6 +325,8 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             "steps": len(history),
             "seconds": time.perf_counter() - start,
         }
+        if short:
+            self.diagnostics_["warning"] = short
         return self
 
     def _fit_frames(self, space: StateSpace, R: np.ndarray) -> None:

@@ -214,8 +214,9 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.dim_ = space.dim
         Y = self._fit_statistics(space)
         w = int(self.width_)
-        self.duration_ = int(self.min_duration) if self.min_duration > 0 else int(round(self.min_widths * w))
-        self.duration_ = max(1, min(self.duration_, int(min(len(y) for y in Y)) // 2 or 1))
+        wanted = int(self.min_duration) if self.min_duration > 0 else int(round(self.min_widths * w))
+        self.duration_ = max(1, min(wanted, int(min(len(y) for y in Y)) // 2 or 1))
+        short = self._short_demo_warning([len(y) for y in Y], wanted)
         self.power_ = 1.0 / w if self.power <= 0 else float(self.power)
         # within-segment covariance: half the covariance of differences one context width apart (or as far apart
         # as the longest demo allows; the identity when no demo has two frames)
@@ -265,6 +266,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             "converged": True,
             "seconds": time.perf_counter() - start,
         }
+        if short:
+            self.diagnostics_["warning"] = short
         if self.steps == "shared":
             w = self.step_weights_
             self.diagnostics_["steps_posterior"] = {int(k): float(p) for k, p in zip(self.step_grid_, w.sum(0))

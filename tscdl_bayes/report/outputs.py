@@ -185,9 +185,11 @@ def describe_run(summary: dict[str, Any], out: Path) -> str:
     ]
     metrics = summary.get("metrics") or {}
     lines.append("  " + (format_metrics({"overall": metrics}) if metrics else "no labels: metrics skipped"))
-    conv = (summary.get("diagnostics") or {}).get("changepoints", {}).get("converged")
-    if conv is False:
+    cp = (summary.get("diagnostics") or {}).get("changepoints", {})
+    if cp.get("converged") is False:
         lines.append("  warning: the change-point fit did not converge (see summary.json diagnostics)")
+    if cp.get("warning"):
+        lines.append(f"  warning: {cp['warning']}")
     counts = summary.get("transition_counts") or {}
     if counts:
         means = [c["mean"] for c in counts.values()]
