@@ -213,7 +213,7 @@ def _sticky_path(rng, m, K: int, n: int, globals_out: dict | None = None) -> np.
     beta = np.append(v, 1.0) * np.concatenate([[1.0], np.cumprod(1 - v)])
     base = np.maximum(m.alpha * beta, 1e-4)
     pi0 = rng.dirichlet(base)
-    extra = m._stickiness(K)  # kappa on the diagonal (and the SLDS's rest regime, when it has one)
+    extra = m._stickiness(K)  # kappa on the diagonal (and the pause regime, when the model has one)
     P = np.stack([rng.dirichlet(base + extra[k]) for k in range(K)])
     z = np.zeros(n, dtype=int)
     z[0] = rng.choice(K, p=pi0 @ P)
@@ -231,7 +231,7 @@ def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None
     A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
     b = rng.normal(0.0, m.b_scale, size=(K, d))
     sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
-    if getattr(m, "rest", 0) > 0:  # the SLDS's rest regime, the last of the model's K: a pause
+    if getattr(m, "rest", 0) > 0:  # the pause regime, the last of the model's K
         if K != m.n_regimes:
             raise ValueError("a model with a rest regime simulates all of its K regimes (pass K)")
         A[-1], b[-1] = np.eye(d), 0.0
@@ -251,7 +251,7 @@ SBC_FIT: dict = {}
 
 @functools.lru_cache(maxsize=None)
 def _preset_fit(preset: str) -> tuple[tuple[str, object], ...]:
-    """The preset's restarts and init_start (and the SLDS's rest regime), read once."""
+    """The preset's restarts and init_start (and its pause regime), read once."""
     from tscdl_bayes.config import load_model
 
     cp = load_model(preset).build().changepoints
@@ -260,7 +260,7 @@ def _preset_fit(preset: str) -> tuple[tuple[str, object], ...]:
 
 
 def _sbc_fit(preset: str) -> dict:
-    """The preset's restarts, start (and rest regime), the first two overridden by ``SBC_FIT``."""
+    """The preset's restarts, start (and pause regime), the first two overridden by ``SBC_FIT``."""
     return {**dict(_preset_fit(preset)), **SBC_FIT}
 
 
@@ -277,7 +277,7 @@ def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
     K, d = 4, 2
     m = ARHMM(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("arhmm"))
     z = _sticky_path(rng, m, K, n_frames - 1)
-    x = _switching_ar(rng, m, z, d)
+    x = _switching_ar(rng, m, z, d, K=K if m.rest > 0 else None)  # (the draws of a model without a pause unchanged)
     space = build_states(_memory_demos(x), "K", standardize=False)
     m.fit(space)
     post = m.posterior(space, n_draws, seed=rep)

@@ -413,3 +413,51 @@ def test_mixed_start_cycles_the_starts_and_bad_start_is_a_named_error():
     post = fit.posterior(space, 20, seed=0)
     first = [int(np.flatnonzero(p[1:] != p[:-1])[0]) + 1 for p in post.paths[0]]
     assert np.mean(np.abs(np.array(first) - 3) <= 1) >= 0.9
+
+
+def _stop_and_go(n_demos: int = 4, seed: int = 0):
+    """Demos of 2-d states that move, stop for 8 frames (x(t+1) = x(t) + noise), and move on in another direction."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_demos):
+        steps = np.concatenate([np.tile([0.5, 0.0], (10, 1)), np.zeros((8, 2)), np.tile([0.0, 0.5], (10, 1))])
+        x = np.concatenate([np.zeros((1, 2)), np.cumsum(steps + rng.normal(0.0, 0.03, steps.shape), axis=0)])
+        out.append(x)
+    return out
+
+
+def test_the_pause_regime_is_pinned_and_cheap_to_enter():
+    """``rest`` > 0 (as for the SLDS): the last regime is a pause, A = I and b = 0 in every draw, the posterior mean
+    and the export; every other row puts ``rest`` pseudo-counts on it and its own stay gets ``rest`` instead of
+    kappa; the start leaves it unused; the stop frames go to it; with sub-states it is a named error."""
+    from tscdl_bayes.errors import OptionError
+
+    m = ARHMM(n_regimes=4, kappa=50.0, rest=2.0)
+    extra = m._stickiness(4)
+    np.testing.assert_array_equal(np.diag(extra), [50.0, 50.0, 50.0, 2.0])
+    np.testing.assert_array_equal(extra[:3, 3], [2.0, 2.0, 2.0])
+    np.testing.assert_array_equal(ARHMM(n_regimes=4, kappa=50.0)._stickiness(4), 50.0 * np.eye(4))
+    from tscdl_bayes.data.demo import DemoSet, Demonstration
+
+    demos = DemoSet([Demonstration(id=f"d{i}", kinematics=x, columns=("x", "y")) for i, x in enumerate(_stop_and_go())])
+    space = build_states(demos, "K", standardize=False)
+    K = 5
+    model = ARHMM(n_regimes=K, rest=1.0, init_start="mixed", restarts=3, num_steps=400, min_steps=100,
+                  progress=False, random_state=0).fit(space)
+    assert model.init_.used[-1] and model.init_.A.shape[0] == K  # the start gave the stops to the pause
+    g = model.global_draws(6, seed=1)
+    np.testing.assert_array_equal(g["A"][0][:, -1], np.broadcast_to(np.eye(2), (6, 2, 2)))
+    np.testing.assert_array_equal(g["b"][0][:, -1], np.zeros((6, 2)))
+    assert not np.allclose(g["b"][0][:, 0], 0.0)  # the motions' dynamics are still drawn
+    np.testing.assert_array_equal(model._mean_globals()["A"][0, -1].numpy(), np.eye(2))
+    post = model.posterior(space, n_draws=10, seed=0)
+    stop = slice(11, 18)  # the steps x(10..17) -> x(11..18) of every demo are stops
+    assert np.mean([(p[:, stop] == K - 1).mean() for p in post.paths]) >= 0.8
+    clone = pickle.loads(pickle.dumps(model))
+    assert clone.rest == 1.0
+    np.testing.assert_array_equal(clone.posterior(space, 4, seed=3).paths[0], model.posterior(space, 4, seed=3).paths[0])
+    with pytest.raises(OptionError, match="rest"):
+        ARHMM(rest=1.0, substates=2, num_steps=5, progress=False).fit(space)
+    old = ARHMM(n_regimes=3)
+    del old.__dict__["rest"]  # a fit.pkl written before the option existed
+    assert pickle.loads(pickle.dumps(old)).rest == 0.0

@@ -21,6 +21,10 @@ on positions and the sticky hard EM absorb into a neighbour; the model's ``init_
 restarts through both kinds of start and keeps the best ELBO (on the AR-HMM's simulation-based calibration the
 k-means start alone reaches a lower ELBO than the true labels do on four of its five worst replicates).
 
+With a pause regime (``ARHMM(rest=...)``: the last regime, A = I and b = 0 pinned) the motions get K - 1 regimes, and
+:func:`relabel_with_rest` then hands the pause every regime its pinned dynamics explain at least as well (log
+evidence), followed by one Viterbi pass with the pause among the regimes.
+
 Everything works on the sufficient statistics (n, X'X, X'Y, diag Y'Y) of each regime, with X = [x(t), 1], Y = x(t+1),
 so a merge costs one (d+1)-square eigendecomposition and no pass over the data.
 """
@@ -28,6 +32,7 @@ so a merge costs one (d+1)-square eigendecomposition and no pass over the data.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +40,7 @@ import torch
 
 from tscdl_bayes.inference.hmm import hmm_viterbi
 
-__all__ = ["RegimeInit", "blr_regime", "initial_regimes"]
+__all__ = ["RegimeInit", "blr_regime", "initial_regimes", "relabel_with_rest", "with_rest"]
 
 
 @dataclass
@@ -61,6 +66,69 @@ class _Stats:
 
     def merged(self, a: int, b: int):
         return self.n[a] + self.n[b], self.G[a] + self.G[b], self.XY[a] + self.XY[b], self.YY[a] + self.YY[b]
+
+
+def with_rest(init: RegimeInit, sd) -> RegimeInit:
+    """``init`` over K - 1 regimes with a K-th, unused regime appended: A = I, b = 0 and noise sd ``sd`` (a scalar or
+    one per dimension), the start of a model whose last regime is a pause (``ARHMM(rest=...)``)."""
+    d = init.A.shape[-1]
+    pad = lambda a, v: None if a is None else np.concatenate([a, np.full((1,) + a.shape[1:], v, dtype=float)])
+    sd = np.concatenate([init.sd, np.broadcast_to(np.asarray(sd, dtype=float), (1, d))])
+    return dataclasses.replace(init, A=np.concatenate([init.A, np.eye(d)[None]]), b=pad(init.b, 0.0), sd=sd,
+                               W=pad(init.W, 0.0), used=np.append(init.used, False), A_sd=pad(init.A_sd, 0.0),
+                               b_sd=pad(init.b_sd, 0.0), n=pad(init.n, 0.0))
+
+
+def _pause_evidence(n: float, rss: np.ndarray, floor: float) -> float:
+    """Log evidence of steps under the pinned pause x(t+1) = x(t) + e (A = I, b = 0, nothing to integrate), its
+    noise at the residual mean square as :func:`blr_regime` sets it: the prior sd -> 0 limit of that regression."""
+    sig2 = np.maximum(rss / max(n, 1.0), floor**2)
+    return float((-0.5 * n * np.log(2 * math.pi * sig2) - 0.5 * rss / sig2).sum())
+
+
+def relabel_with_rest(init: RegimeInit, windows_X: np.ndarray, bounds: list[tuple[int, int]], dim: int, *,
+                      dwell: float, a_scale: float, b_scale: float, noise_floor: float,
+                      noise_rank: int = 0) -> RegimeInit:
+    """Give the start's stops to the pause (the last regime of ``init``, A = I, b = 0, unused so far).
+
+    1. Every motion regime whose steps the pinned pause explains at least as well (log evidence, A and b pinned
+       against :func:`blr_regime`'s integrated over their prior) goes to the pause, and that regime is freed.
+    2. One sticky Viterbi pass of the start's hard EM with the pause among the regimes (its noise from its steps).
+    3. Every regime's least squares on its new steps; the pause's noise from its own, its dynamics pinned.
+    ``init`` unchanged when no step goes to the pause.
+    """
+    d = dim
+    X = np.hstack([windows_X[:, :d], np.ones((len(windows_X), 1))])
+    Y = windows_X[:, d:]
+    K = len(init.A)
+    labels = np.concatenate(init.labels)
+    stats = _Stats.of(X, Y, labels, K)
+    _, _, logev = _fit_all(stats, K, a_scale, b_scale, noise_floor)
+    sd = init.sd.copy()
+    for k in np.flatnonzero(init.used[:-1]):
+        rows = labels == k
+        rss = ((Y[rows] - X[rows, :d]) ** 2).sum(0)
+        if _pause_evidence(stats.n[k], rss, noise_floor) >= logev[k]:
+            labels[rows] = K - 1
+    used = init.used & (np.bincount(labels, minlength=K) > 0)
+    used[-1] = True
+    rest = labels == K - 1
+    if rest.any():
+        sd[-1] = np.sqrt(np.maximum(((Y[rest] - X[rest, :d]) ** 2).mean(0), noise_floor**2))
+    theta = np.concatenate([np.transpose(init.A, (0, 2, 1)), init.b[:, None, :]], axis=1)  # (K, d + 1, d)
+    labels = _viterbi_labels(_step_loglik(X, Y, theta, sd**2, used), bounds, used, dwell)
+    rest = labels == K - 1
+    if not rest.any():
+        return init
+    used &= np.bincount(labels, minlength=K) > 0
+    out = finish_regimes(X, Y, labels, used, bounds, d, K, a_scale=a_scale, b_scale=b_scale,
+                         noise_floor=noise_floor, noise_rank=noise_rank)
+    out.A[-1], out.b[-1] = np.eye(d), 0.0
+    out.sd[-1] = np.sqrt(np.maximum(((Y[rest] - X[rest, :d]) ** 2).mean(0), noise_floor**2))
+    out.A_sd[-1], out.b_sd[-1] = 0.0, 0.0
+    if out.W is not None:
+        out.W[-1] = 0.0
+    return out
 
 
 def blr_regime(n, G, XY, YY, *, a_scale: float, b_scale: float, floor: float, iters: int = 4):

@@ -14,6 +14,12 @@ over stacked windows (Moldovan's duality). This model writes the switched system
     z_0 ~ Cat(pi0 P),  z_{t+1} ~ Cat(P_{z_t})     one chain law shared by all demos
     x(t+1) | x(t), z_t = k  ~  N(A_k x(t) + b_k, Q_k)          t = 0..T-2, each demo
 
+With ``rest`` = c > 0 (the preset's c = 1) the last regime is a pause: A = I and b = 0, pinned (its noise learned);
+every other row is P_k ~ Dir(alpha beta + kappa e_k + c e_rest) and the pause's own Dir(alpha beta + c e_rest). A
+stop (a dwell on a target, a grasp, the final hold) is then a cheap visit to one shared regime, not a motion regime
+of its own or the tail of the motion before it; the start gives the pause the steps it explains at least as well as
+their own regime does (``arhmm.init.relabel_with_rest``).
+
       z_0 ----> z_1 ----> z_2 ---->  ...
        |         |         |
     x(0) -> x(1) ---> x(2) ---> x(3) ...        (z_t drives the step x(t) -> x(t+1))
@@ -50,7 +56,7 @@ from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
 from pyro.infer.autoguide.initialization import init_to_value
 
 from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, slds_emission
-from tscdl_bayes.changepoints.arhmm.init import RegimeInit, initial_regimes
+from tscdl_bayes.changepoints.arhmm.init import RegimeInit, initial_regimes, relabel_with_rest, with_rest
 from tscdl_bayes.changepoints.arhmm.posterior import regime_posterior
 from tscdl_bayes.changepoints.arhmm.substates import expand_chain, expand_initial, initial_substates
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
@@ -112,6 +118,10 @@ class ARHMM(ChangepointModel):
         one dynamic per regime
     sub_alpha, sub_kappa : Dirichlet prior of each row of a regime's sub-state transitions, sub_alpha 1 +
         sub_kappa e_m (and of its entry law, sub_alpha 1); only with substates > 1
+    rest : with a value c > 0, the last regime is a pause: A = I and b = 0 (pinned; its noise learned) that every
+        other regime can enter, with c pseudo-counts on it in every transition row and c instead of kappa on its own
+        stay. A stop between two motions (a dwell on a target, a grasp, the final hold) is then a cheap visit to the
+        pause, not a motion that starts early or ends late. 0 (default): no pause; one dynamic per regime only
     init_regime_dwell : with substates > 1, the start groups fine dynamics that switch more often than once per
         this many steps into one regime, and its two-level hard EM expects a regime switch this often
     a_scale, b_scale : prior sd of the entries of A_k - I and of b_k (states are standardised)
@@ -144,9 +154,14 @@ class ARHMM(ChangepointModel):
     sub_kappa = 0.0
     init_regime_dwell = 30.0
     init_start = "kmeans"  # (likewise for the start, stop 17)
+    rest = 0.0  # (and for the pause regime, stop 18 for the SLDS, stop 19 here)
+    #: with the pause regime, the start gives it the steps it explains at least as well as their own motion regime
+    #: does (``arhmm.init.relabel_with_rest``); the SLDS keeps its stop-18 start, the pause unused at first
+    _rest_takes_stops = True
 
     param_specs = {
         "substates": Int(lo=1), "sub_alpha": Float(gt=0), "sub_kappa": Float(ge=0), "init_regime_dwell": Float(gt=1),
+        "rest": Float(ge=0),
         "n_regimes": Int(lo=2), "noise": Choice("diag", "lowrank"), "noise_rank": Int(lo=1), "gamma": Float(gt=0),
         "alpha": Float(gt=0), "kappa": Float(ge=0), "a_scale": Float(gt=0), "b_scale": Float(gt=0),
         "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
@@ -171,6 +186,7 @@ class ARHMM(ChangepointModel):
         sub_alpha: float = 1.0,
         sub_kappa: float = 0.0,
         init_regime_dwell: float = 30.0,
+        rest: float = 0.0,
         a_scale: float = 0.05,
         b_scale: float = 1.0,
         noise_scale: float = 0.1,
@@ -205,6 +221,7 @@ class ARHMM(ChangepointModel):
         self.sub_alpha = sub_alpha
         self.sub_kappa = sub_kappa
         self.init_regime_dwell = init_regime_dwell
+        self.rest = rest
         self.a_scale = a_scale
         self.b_scale = b_scale
         self.noise_scale = noise_scale
@@ -258,8 +275,44 @@ class ARHMM(ChangepointModel):
         return A, b, sd, W
 
     def _stickiness(self, K: int) -> np.ndarray:
-        """The pseudo-counts the transition rows get beyond alpha beta: kappa on the diagonal (the sticky prior)."""
-        return self.kappa * np.eye(K)
+        """The pseudo-counts the transition rows get beyond alpha beta: kappa on the diagonal (the sticky prior).
+
+        With ``rest`` = c > 0 every other row also gets c on the last regime (a pause can follow any motion) and the
+        pause's row gets c instead of kappa on its own stay: no stickiness, so one-frame stops are cheap, but not the
+        near-zero pseudo-count of the last stick either, which would forbid a long hold (how long pauses last comes
+        from the data)."""
+        out = self.kappa * np.eye(K)
+        if self._has_rest:
+            out[:-1, -1] += self.rest
+            out[-1, -1] = self.rest
+        return out
+
+    # -- the pause regime -------------------------------------------------------------------------------------------
+    @property
+    def _has_rest(self) -> bool:
+        if not self.rest > 0:
+            return False
+        if self._M > 1:
+            raise OptionError("rest", self.rest, "0 with substates > 1 (the pause is one dynamic)", type(self).__name__)
+        return True
+
+    def _rest_sd(self, init: RegimeInit) -> np.ndarray:
+        """The pause's starting noise sd: the motions' median (per dimension) over the regimes the start uses. A pause
+        started at the prior's centre would be far less likely than a motion for steps as noisy as the data's, and
+        the SVI would leave it unused."""
+        used = init.sd[init.used] if init.used.any() else init.sd
+        return np.median(used, axis=0)
+
+    def _pin_rest(self, A: torch.Tensor | None, b: torch.Tensor | None):
+        """With ``rest`` > 0 the last regime is a pause, x(t+1) = x(t) + w: A = I and b = 0 there (regime axis -3 of
+        A, -2 of b); its noise stays learned. Otherwise A and b unchanged."""
+        if A is None or not self._has_rest:
+            return A, b
+        m = A.shape[-1]
+        eye = torch.eye(m, dtype=A.dtype).expand(A.shape[:-3] + (1, m, m))
+        A = torch.cat([A[..., :-1, :, :], eye], dim=-3)
+        b = torch.cat([b[..., :-1, :], torch.zeros_like(b[..., -1:, :])], dim=-2)
+        return A, b
 
     def _sub_prior(self, dt) -> tuple[torch.Tensor, torch.Tensor]:
         """Dirichlet concentrations of every regime's sub-state rows (K, M, M) and entry law (K, M)."""
@@ -285,6 +338,7 @@ class ARHMM(ChangepointModel):
             P = pyro.sample("P", dist.Dirichlet(base + torch.as_tensor(self._stickiness(K), dtype=dt)))
             if M == 1:
                 A, b, sd, W = self._dynamics(d, r, dt)
+                A, b = self._pin_rest(A, b)
             else:
                 rows, entry = self._sub_prior(dt)
                 R = pyro.sample("R", dist.Dirichlet(rows).to_event(1))
@@ -380,7 +434,17 @@ class ARHMM(ChangepointModel):
         return self.init_start, 1
 
     def _initial(self, space: StateSpace, seed: int, restart: int = 0, n_regimes: int | None = None) -> RegimeInit:
-        """The start of restart ``restart``, over ``n_regimes`` regimes (default: all K)."""
+        """The start of restart ``restart``, over ``n_regimes`` regimes (default: all K; with the pause regime the
+        motions get K - 1, then the pause, the last, takes the stops among them: ``_rest_takes_stops``)."""
+        if n_regimes is None and self._has_rest:
+            init = ARHMM._initial(self, space, seed, restart, n_regimes=self.n_regimes - 1)
+            init = with_rest(init, self._rest_sd(init))
+            if self._rest_takes_stops:
+                win = stack_windows(space, 2, "forward")
+                bounds = [(int(win.rows(i)[0]), int(win.rows(i)[-1]) + 1) for i in range(len(space.states))]
+                init = relabel_with_rest(init, win.X, bounds, space.dim, dwell=self.init_dwell, a_scale=self.a_scale,
+                                         b_scale=self.b_scale, noise_floor=self.noise_floor, noise_rank=self._rank)
+            return init
         start, chunk = self._start_of(restart)
         K = self.n_regimes if n_regimes is None else int(n_regimes)
         win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
@@ -566,13 +630,16 @@ class ARHMM(ChangepointModel):
                for site, family, names in self._guide_sites()}
         for site in self._optional_sites():
             out.setdefault(site, None)
+        out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
         return out
 
     def _mean_globals(self) -> dict[str, torch.Tensor] | None:
         """Posterior means of the globals, each with a leading draw axis of 1."""
         if getattr(self, "samples_", None) is not None:
             out = {k: v.mean(0, keepdim=True) for k, v in self.samples_.items()}
-            return out | {site: None for site in self._optional_sites() if site not in out}
+            out |= {site: None for site in self._optional_sites() if site not in out}
+            out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
+            return out
         if getattr(self, "params_", None) is None:
             return None
         p = self.params_
@@ -580,7 +647,9 @@ class ARHMM(ChangepointModel):
                for site, family, names in self._guide_sites() if all(n in p for n in names)}
         for site in self._optional_sites():
             out.setdefault(site, None)
-        return {k: (None if v is None else v.unsqueeze(0)) for k, v in out.items()}
+        out = {k: (None if v is None else v.unsqueeze(0)) for k, v in out.items()}
+        out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
+        return out
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """Draws of the globals for the ArviZ export: name -> (array (S, ...), names of the non-draw dims).

@@ -66,16 +66,6 @@ def frames_of(x_prev: torch.Tensor, x_next: torch.Tensor, mask: torch.Tensor):
     return y, frame_mask
 
 
-def _with_rest(init, noise_scale: float):
-    """``init`` (a :class:`RegimeInit` over K - 1 regimes) with an unused K-th regime at the prior's centre."""
-    d = init.A.shape[-1]
-    pad = lambda a, v: None if a is None else np.concatenate([a, np.full((1,) + a.shape[1:], v, dtype=float)])
-    A = np.concatenate([init.A, np.eye(d)[None]])
-    return dataclasses.replace(init, A=A, b=pad(init.b, 0.0), sd=pad(init.sd, noise_scale), W=pad(init.W, 0.0),
-                               used=np.append(init.used, False), A_sd=pad(init.A_sd, 0.0), b_sd=pad(init.b_sd, 0.0),
-                               n=pad(init.n, 0.0))
-
-
 class SLDS(ARHMM):
     """Switching linear dynamical system with a latent state (module docstring) behind the change-point contract.
 
@@ -96,9 +86,8 @@ class SLDS(ARHMM):
         blocks at once: the Python loop is ``svi_block + svi_burn_in`` steps long whatever the demo length, so a step
         costs time linear in the frames. Each block's first regime is drawn from beta (the regimes' base weights),
         a demo's first block from pi0 P. 0: whole sequences
-    rest : with a value > 0, the last regime is a pause (A = I, b = 0, its process noise learned) that every other
-        regime can enter: ``rest`` pseudo-counts on it in every transition row, and ``rest`` instead of kappa on its
-        own stay. A stop between two motions (a dwell on a target, a grasp) then costs two switches of a cheap kind
+    rest : the AR-HMM's pause regime (the last regime: A = I, b = 0, its *process* noise learned), here on the latent
+        state. A stop between two motions (a dwell on a target, a grasp) then costs two switches of a cheap kind
         instead of being read as the next motion starting early. 0 (default): no pause regime
 
     Fitted attributes: as the AR-HMM's; ``params_`` also holds ``r_loc``/``r_scale`` (log sensor-noise sd).
@@ -109,11 +98,8 @@ class SLDS(ARHMM):
     param_specs = {  # the AR-HMM's, plus the sensor noise, the emission and the SVI filter
         "obs_noise_scale": Float(gt=0), "obs_noise_spread": Float(gt=0), "obs_noise_floor": Float(ge=0),
         "s0_scale": Float(gt=0), "latent_dim": Int(lo=0), "emission_scale": Float(gt=0),
-        "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0), "rest": Float(ge=0),
+        "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0),
     }
-
-    #: fits pickled before the option existed have no rest regime
-    rest = 0.0
 
     def __init__(
         self,
@@ -160,7 +146,7 @@ class SLDS(ARHMM):
     ):
         super().__init__(
             n_regimes=n_regimes, noise=noise, noise_rank=noise_rank, gamma=gamma, alpha=alpha, kappa=kappa,
-            a_scale=a_scale, b_scale=b_scale, noise_scale=noise_scale, noise_spread=noise_spread,
+            rest=rest, a_scale=a_scale, b_scale=b_scale, noise_scale=noise_scale, noise_spread=noise_spread,
             noise_floor=noise_floor, factor_scale=factor_scale, inference=inference, num_steps=num_steps, lr=lr,
             lr_final=lr_final, min_steps=min_steps, rtol=rtol, restarts=restarts, init_dwell=init_dwell,
             init_em_iters=init_em_iters, init_merge=init_merge, init_start=init_start, nuts_samples=nuts_samples,
@@ -176,7 +162,6 @@ class SLDS(ARHMM):
         self.filter = filter
         self.svi_block = svi_block
         self.svi_burn_in = svi_burn_in
-        self.rest = rest
 
     # -- the model --------------------------------------------------------------------------------------------------
     def _noise_cov(self, sd, W):
@@ -198,39 +183,11 @@ class SLDS(ARHMM):
         return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), C=C, d=dvec,
                    **kw)
 
-    # -- the rest regime ---------------------------------------------------------------------------------------------
-    def _stickiness(self, K: int) -> np.ndarray:
-        """The sticky prior's pseudo-counts; with ``rest`` > 0 every other row also gets ``rest`` on the last regime
-        (a pause can follow any motion) and the rest row gets ``rest`` instead of kappa on its own stay: no
-        stickiness, so one-frame stops are cheap, but not the near-zero pseudo-count of the last stick either,
-        which would forbid a long hold (how long pauses last comes from the data)."""
-        out = super()._stickiness(K)
-        if self.rest > 0:
-            out[:-1, -1] += self.rest
-            out[-1, -1] = self.rest
-        return out
+    _rest_takes_stops = False  # (the start of stop 18: the pause starts unused, its process noise at the prior's centre)
 
-    def _pin_rest(self, A: torch.Tensor, b: torch.Tensor):
-        """With ``rest`` > 0 the last regime is a pause, s(t+1) = s(t) + w: A = I and b = 0 there (regime axis -3 of
-        A, -2 of b); its process noise stays learned. Otherwise A and b unchanged."""
-        if not self.rest > 0 or A is None:
-            return A, b
-        m = A.shape[-1]
-        eye = torch.eye(m, dtype=A.dtype).expand(A.shape[:-3] + (1, m, m))
-        A = torch.cat([A[..., :-1, :, :], eye], dim=-3)
-        b = torch.cat([b[..., :-1, :], torch.zeros_like(b[..., -1:, :])], dim=-2)
-        return A, b
-
-    def _draw_globals(self, n_draws: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        g = super()._draw_globals(n_draws, rng)
-        g["A"], g["b"] = self._pin_rest(g["A"], g["b"])
-        return g
-
-    def _mean_globals(self) -> dict[str, torch.Tensor] | None:
-        g = super()._mean_globals()
-        if g is not None:
-            g["A"], g["b"] = self._pin_rest(g["A"], g["b"])
-        return g
+    def _rest_sd(self, init) -> float:
+        """The pause's starting process-noise sd: the prior's centre (the sensor noise is apart here)."""
+        return self.noise_scale
 
     def _latent(self, n: int) -> int:
         """m, the latent dimension, for n observed dimensions."""
@@ -347,10 +304,7 @@ class SLDS(ARHMM):
             r = np.sqrt(np.maximum(r**2, resid.var(0)))
             space = dataclasses.replace(space, states=proj, n_kin=m, n_vis=0, columns=[f"s{j + 1}" for j in range(m)],
                                         mean=np.zeros(m), scale=np.ones(m))
-        if self.rest > 0:  # the start labels motions with K - 1 regimes; the last one, the pause, starts unused
-            init = _with_rest(super()._initial(space, seed, restart, n_regimes=self.n_regimes - 1), self.noise_scale)
-        else:
-            init = super()._initial(space, seed, restart)
+        init = super()._initial(space, seed, restart)  # with the pause regime: K - 1 motions, the pause unused
         init.r, init.C, init.offset = r, C, offset
         # the AR-HMM's residual sd holds the process noise plus about 2 r^2 of sensor noise
         r_lat = r if C is None else np.sqrt((C**2).T @ r**2)  # the sensor noise seen in latent coordinates
