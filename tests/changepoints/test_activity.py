@@ -194,3 +194,19 @@ def test_demos_too_short_for_the_minimum_duration_are_flagged(model):
         warnings.simplefilter("error")
         quiet = model(random_state=0).fit(build_states(periodic_task(), "K"))
     assert "warning" not in quiet.diagnostics_
+
+
+def test_repeating_steps_shorter_than_the_minimum_point_to_the_minimum():
+    """The real-recording fixture's 10 s exercises (100 frames) against the preset's minimum of 3 context widths (108
+    frames): the warning names ``min_widths`` (not another model, as for short demos without repetition), and
+    following it recovers every change."""
+    demos = load_demos(FIXTURE)
+    with pytest.warns(UserWarning, match=r"at least 108 frames .* lower changepoints.min_widths"):
+        seg = load_model("activity").build(random_state=0, progress=False, n_draws=20)
+        seg.fit(demos)
+    fixed = load_model("activity").with_overrides({"changepoints.min_widths": 2.0}).build(
+        random_state=0, progress=False, n_draws=20)
+    fixed.fit(demos)
+    assert "warning" not in fixed.result_.diagnostics["changepoints"]
+    pred = fixed.result_.predicted_frames(0.5)
+    assert boundary_scores_many([d.label_boundaries() for d in demos], [pred[d] for d in demos.ids], 3).f1 >= 0.95

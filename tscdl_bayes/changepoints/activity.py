@@ -36,7 +36,7 @@ import numpy as np
 from scipy.special import digamma, logsumexp
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.context import context_features, context_width, correlation_time
+from tscdl_bayes.context import context_features, context_width, correlation_time, dominant_period
 from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
@@ -95,18 +95,25 @@ class ContextStatistics:
         self.axes_ = vt[:keep].T / np.maximum(s[:keep] / np.sqrt(len(z)), 1e-8)
         return self._statistics(space)
 
-    def _short_demo_warning(self, lengths: list[int], wanted: int) -> str | None:
-        """One line (also issued as a UserWarning) when the minimum duration leaves a typical demo room for at most
-        three segments, or was cut to half the shortest demo: such demos are out of this model's domain (short
-        steps without repetition, such as the paper's synthetic task), and it would find about one change per demo.
-        None otherwise."""
-        D, L = int(self.duration_), int(np.median(lengths))
+    def _short_demo_warning(self, space: StateSpace, wanted: int, knob: str | None = None) -> str | None:
+        """One line (also issued as a UserWarning) when the minimum duration leaves a demo of median length room for
+        at most three segments, or was cut to half the shortest demo; None otherwise. Such demos are at or past the
+        edge of the model's domain: steps shorter than the minimum merge (the paper's synthetic task, 45 frames
+        without repetition: about one change per demo; the test fixture's 10 s exercises, 100 frames against a
+        minimum of 108: 10 of 18 changes, all 18 with ``min_widths = 2``). ``knob``: the option that sets the
+        minimum in context widths, if the model has one."""
+        D, L = int(self.duration_), int(np.median([len(x) for x in space.states]))
         if L // max(D, 1) >= 4 and D >= wanted:
             return None
+        if self.context > 0 or dominant_period(space.states) is not None:  # steps of a repeating motion
+            fix = "if the steps are shorter, " + (f"lower changepoints.{knob} or " if knob else "") + \
+                "set changepoints.min_duration (frames)"
+        else:  # no repetition: the context width is the fallback, and short steps without repetition are not activities
+            fix = ("for short steps without repetition pick --model slds or arhmm, or set changepoints.context and "
+                   "changepoints.min_duration (frames)")
         msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "
                f"median demo of {L} frames holds at most {L // max(D, 1)} segments and steps shorter than {D} frames "
-               f"merge; for short steps pick --model slds or arhmm, or lower changepoints.context and "
-               f"changepoints.min_duration")
+               f"merge; {fix}")
         warnings.warn(msg, UserWarning, stacklevel=3)
         return msg
 
@@ -295,7 +302,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         # that, or the mixed windows become a "transition regime" of their own
         wanted = int(self.min_duration) if self.min_duration > 0 else 2 * int(self.width_)
         self.duration_ = max(1, min(wanted, int(min(len(y) for y in Y)) // 2 or 1))
-        short = self._short_demo_warning([len(y) for y in Y], wanted)
+        short = self._short_demo_warning(space, wanted)
         self.power_ = 1.0 / self.width_ if self.power <= 0 else float(self.power)
         rng = np.random.default_rng(self.random_state)
         fits, bounds = {}, {}
