@@ -4,14 +4,15 @@ Every problem with the user's input is an :class:`InputError`: one line that nam
 problem, and the fix. The CLI prints it and exits with code 2; anything else is a bug and shows its traceback.
 All of the project's named errors live here (as ruptures' ``exceptions.py``): :class:`OptionError` for a setting
 outside its allowed values, :class:`OutputError` for an output folder that cannot take a run; both are
-InputErrors, so the CLI maps them to exit code 2.
+InputErrors, so the CLI maps them to exit code 2. :class:`DomainWarning` is not an error: data a model is not built
+for (the run goes on, and says so once).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["InputError", "OptionError", "OutputError", "EXIT_INPUT"]
+__all__ = ["InputError", "OptionError", "OutputError", "DomainWarning", "EXIT_INPUT"]
 
 EXIT_INPUT = 2
 
@@ -43,3 +44,9 @@ class OptionError(InputError):
 
 class OutputError(InputError):
     """An output folder that cannot take this run (a file, the data or fit folder, another run without --force)."""
+
+
+class DomainWarning(UserWarning):
+    """The data lie outside what the model is built for (e.g. demos too short for the activity models' minimum
+    segment): one line naming the limit and the way out. The model also keeps it in ``diagnostics_["warning"]``,
+    which ``summary.json`` and the run's printout show, so ``tscdl run`` does not print it a second time."""

@@ -367,3 +367,16 @@ def test_top_level_help(capsys):
     text = capsys.readouterr().out
     for command in ("synth", "describe", "run", "segment"):
         assert command in text
+
+
+def test_activity_on_the_short_synthetic_demos_warns_once(tmp_path, capsys):
+    """Out of the activity models' domain (45-frame demos without repetition): one warning line, in the printout
+    and in summary.json, naming the minimum segment and the models to pick instead; the run still completes."""
+    out = tmp_path / "out"
+    assert main(["run", "--model", "activity", "--out", str(out), "--no-progress"]) == 0
+    io = capsys.readouterr()
+    text = io.out + io.err
+    assert text.count("a segment lasts at least") == 1
+    assert "warning: ContextSegments: a segment lasts at least" in io.out and "pick --model slds or arhmm" in io.out
+    summary = json.loads((out / "summary.json").read_text())
+    assert "holds at most 2 segments" in summary["diagnostics"]["changepoints"]["warning"]

@@ -41,6 +41,7 @@ from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
 from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
+from tscdl_bayes.errors import DomainWarning
 from tscdl_bayes.params import Bool, Float, Int, Optional
 from tscdl_bayes.states import StateSpace
 
@@ -96,7 +97,7 @@ class ContextStatistics:
         return self._statistics(space)
 
     def _short_demo_warning(self, space: StateSpace, wanted: int, knob: str | None = None) -> str | None:
-        """One line (also issued as a UserWarning) when the minimum duration leaves a demo of median length room for
+        """One line (also issued as a :class:`~tscdl_bayes.errors.DomainWarning`) when the minimum duration leaves a demo of median length room for
         at most three segments, or was cut to half the shortest demo; None otherwise. Such demos are at or past the
         edge of the model's domain: steps shorter than the minimum merge (the paper's synthetic task, 45 frames
         without repetition: about one change per demo; the test fixture's 10 s exercises, 100 frames against a
@@ -114,7 +115,7 @@ class ContextStatistics:
         msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "
                f"median demo of {L} frames holds at most {L // max(D, 1)} segments and steps shorter than {D} frames "
                f"merge; {fix}")
-        warnings.warn(msg, UserWarning, stacklevel=3)
+        warnings.warn(msg, DomainWarning, stacklevel=3)
         return msg
 
     def _refine(self, path: np.ndarray, cum: np.ndarray, rng: np.random.Generator, p_acc: np.ndarray) -> np.ndarray:

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 from pathlib import Path
 
 from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
+from tscdl_bayes.errors import DomainWarning
 
 __all__ = ["add_parser", "main"]
 
@@ -81,7 +83,9 @@ def main(args: argparse.Namespace) -> int:
     demos.require(segmenter.modality)
     from tscdl_bayes.parallel import parallel_backend
 
-    with parallel_backend(args.jobs, args.dask):  # the jackknife's folds: serial, --jobs N processes or --dask
+    # the jackknife's folds run serial, as --jobs N processes or on --dask; a DomainWarning is in the printout below
+    with parallel_backend(args.jobs, args.dask), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DomainWarning)
         segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
     result = segmenter.result_
     feat = data_info.get("features") or {}
