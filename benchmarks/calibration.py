@@ -558,15 +558,21 @@ def main(argv=None) -> int:
         return any((r["model"], r["condition"], r["seed"]) == key for f in args.out.glob("fits*.jsonl")
                    for r in _load(f))
 
+    tried = failed = 0
     for m, c, s in tqdm([] if args.skip_coverage else jobs, desc="coverage fits"):
         if finished_elsewhere((m, c, s)):
             continue
+        tried += 1
         try:
             rec = run_fit(m, c, s, args.demos, overrides)
         except Exception as exc:  # one failed fit is reported, not a lost sweep
             print(f"{m} {c} seed {s}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            failed += 1
             continue
         _append(log, rec)
+    if tried and failed == tried:  # nothing to summarise: a broken install or option, not a model's result
+        print(f"calibration: all {tried} fits failed (first error above); no summary written", file=sys.stderr)
+        return 1
     records = [r for f in sorted(args.out.glob("fits*.jsonl")) for r in _load(f)]  # ours and any other process's
     unique = {}
     for r in records:  # two processes may have fitted the same task; same seed, same result: keep one
