@@ -518,6 +518,9 @@ def main(argv=None) -> int:
     ap.add_argument("--reverse", action="store_true",
                     help="last seed first (a second process on the same --out then meets the first in the middle)")
     ap.add_argument("--sbc", type=int, default=30, help="SBC replicates per model (0: skip)")
+    ap.add_argument("--sbc-first", type=int, default=0,
+                    help="the first replicate's index (replicates --sbc-first .. + --sbc - 1): fresh data sets to "
+                         "check a change that the replicates from 0 on were used to find")
     ap.add_argument("--sbc-draws", type=int, default=99)
     ap.add_argument("--sbc-restarts", type=int, default=None,
                     help="SVI restarts of the arhmm and slds replicates (default: their presets')")
@@ -587,11 +590,12 @@ def main(argv=None) -> int:
         if m.split("|")[0] not in args.models or args.sbc <= 0:
             continue
         have = {r["rep"] for r in sbc_recs if r["model"] == m}
-        for rep in tqdm([r for r in range(args.sbc) if r not in have], desc=f"SBC {m}"):
+        reps = range(args.sbc_first, args.sbc_first + args.sbc)
+        for rep in tqdm([r for r in reps if r not in have], desc=f"SBC {m}"):
             rec = {"model": m, "rep": rep, "rank": float(fn(rep, size, args.sbc_draws))}
             _append(sbc_log, rec)
             sbc_recs.append(rec)
-        ranks = np.array([r["rank"] for r in sbc_recs if r["model"] == m and r["rep"] < args.sbc])
+        ranks = np.array([r["rank"] for r in sbc_recs if r["model"] == m and r["rep"] in reps])
         sbc[m] = rank_test(ranks)
 
     which = "TUNING seeds (not for reporting)" if args.tuning else "held-out seeds"

@@ -442,3 +442,18 @@ def test_an_old_slds_pickle_without_the_rest_option_reads_no_rest():
     del model.__dict__["rest"]  # a fit.pkl written before the option existed
     clone = pickle.loads(pickle.dumps(model))
     assert clone.rest == 0.0 and np.array_equal(clone._stickiness(3), 50.0 * np.eye(3))
+
+
+def test_restarts_start_the_sensor_noise_below_its_second_difference_bound():
+    """The second differences hold the process noise too, so their sensor-noise estimate is an upper bound: restart
+    k starts r at (1, 0.3, 0.1)[k % 3] times it (floored), the rest of the start unchanged by the scale."""
+    space = build_states(_noisy_task(2).demos, "K")
+    m = SLDS(n_regimes=4, init_start="kmeans", obs_noise_floor=1e-3)
+    starts = [m._initial(space, seed=0, restart=k) for k in range(4)]
+    bound = starts[0].r
+    assert np.all(bound > 0.1)  # sensor-noise variance 0.25 on the recorded states: well above the floor
+    for k, init in enumerate(starts):
+        np.testing.assert_allclose(init.r, bound * (1.0, 0.3, 0.1)[k % 3])
+    np.testing.assert_allclose(starts[3].sd, starts[0].sd)  # (k-means from the same seed: the same regimes)
+    tiny = SLDS(n_regimes=4, obs_noise_floor=0.2)._initial(space, seed=0, restart=2)
+    assert np.all(tiny.r >= 0.2)

@@ -280,11 +280,18 @@ class SLDS(ARHMM):
     _POSITIVE = ARHMM._POSITIVE + ("r_scale", "C_scale", "d_scale")
 
     # -- initialisation ---------------------------------------------------------------------------------------------
+    #: the restarts' sensor-noise starts, as multiples of the second-difference bound (``_initial``)
+    _R_START = (1.0, 0.3, 0.1)
+
     def _initial(self, space: StateSpace, seed: int, restart: int = 0):
         """The AR-HMM's initial regimes, plus a sensor-noise start ``init.r`` from the data's second differences.
 
         For a slowly varying latent path, y(t+1) - 2 y(t) + y(t-1) is dominated by the sensor noise, of variance
-        6 r^2; a robust scale (median of squares / 0.455, the median of chi^2_1) keeps turns and jumps out.
+        6 r^2; a robust scale (median of squares / 0.455, the median of chi^2_1) keeps turns and jumps out. The
+        second differences also hold the process noise (2 sd^2 of it), so this is an upper bound, far too high when
+        the process noise is large (then the fit keeps r near its start and smooths short regimes away: the SBC's
+        failing replicates, r 4-100x the truth). Restart k therefore starts r at ``_R_START[k % 3]`` times it
+        (1, 0.3, 0.1; the process noise's start is the same), and the best ELBO is kept.
         """
         n, m = space.dim, self._latent(space.dim)
         sq = [np.diff(x, n=2, axis=0) ** 2 for x in space.states if len(x) >= 3]
@@ -309,6 +316,7 @@ class SLDS(ARHMM):
         # the AR-HMM's residual sd holds the process noise plus about 2 r^2 of sensor noise
         r_lat = r if C is None else np.sqrt((C**2).T @ r**2)  # the sensor noise seen in latent coordinates
         init.sd = np.sqrt(np.maximum(init.sd**2 - 2.0 * r_lat[None, :] ** 2, (0.25 * init.sd) ** 2))
+        init.r = np.maximum(r * self._R_START[restart % len(self._R_START)], self.obs_noise_floor)
         return init
 
     def _guide_init(self, init) -> dict[str, np.ndarray]:
