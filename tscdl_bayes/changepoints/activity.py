@@ -40,8 +40,8 @@ from tscdl_bayes.context import context_features, context_width, correlation_tim
 from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
-from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
 from tscdl_bayes.errors import DomainWarning
+from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
 from tscdl_bayes.params import Bool, Float, Int, Optional
 from tscdl_bayes.states import StateSpace
 
@@ -97,19 +97,19 @@ class ContextStatistics:
         return self._statistics(space)
 
     def _short_demo_warning(self, space: StateSpace, wanted: int, knob: str | None = None) -> str | None:
-        """One line (also issued as a :class:`~tscdl_bayes.errors.DomainWarning`) when the minimum duration leaves a demo of median length room for
-        at most three segments, or was cut to half the shortest demo; None otherwise. Such demos are at or past the
-        edge of the model's domain: steps shorter than the minimum merge (the paper's synthetic task, 45 frames
-        without repetition: about one change per demo; the test fixture's 10 s exercises, 100 frames against a
-        minimum of 108: 10 of 18 changes, all 18 with ``min_widths = 2``). ``knob``: the option that sets the
-        minimum in context widths, if the model has one."""
+        """One line (also issued as a :class:`~tscdl_bayes.errors.DomainWarning`) when the minimum duration leaves a
+        demo of median length room for at most three segments, or was cut to half the shortest demo; None otherwise.
+        Such demos are at or past the edge of the model's domain: steps shorter than the minimum merge (the paper's
+        synthetic task, 45 frames without repetition: about one change per demo; the test fixture's 10 s exercises,
+        100 frames against a minimum of 108: 10 of 18 changes, all 18 with ``min_widths = 2``). ``knob``: the
+        option that sets the minimum in context widths, if the model has one."""
         D, L = int(self.duration_), int(np.median([len(x) for x in space.states]))
         if L // max(D, 1) >= 4 and D >= wanted:
             return None
         if self.context > 0 or dominant_period(space.states) is not None:  # steps of a repeating motion
             fix = "if the steps are shorter, " + (f"lower changepoints.{knob} or " if knob else "") + \
                 "set changepoints.min_duration (frames)"
-        else:  # no repetition: the context width is the fallback, and short steps without repetition are not activities
+        else:  # no repetition: the context width is the fallback; short steps without repetition are not activities
             fix = ("for short steps without repetition pick --model slds or arhmm, or set changepoints.context and "
                    "changepoints.min_duration (frames)")
         msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "

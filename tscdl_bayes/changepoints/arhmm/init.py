@@ -31,8 +31,8 @@ so a merge costs one (d+1)-square eigendecomposition and no pass over the data.
 
 from __future__ import annotations
 
-import math
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
