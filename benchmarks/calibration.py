@@ -226,8 +226,11 @@ def _sticky_path(rng, m, K: int, n: int, globals_out: dict | None = None) -> np.
 
 def _switching_ar(rng, m, z: np.ndarray, d: int, globals_out: dict | None = None, K: int | None = None) -> np.ndarray:
     """States x(0..T-1) of the switching VAR(1) x(t+1) = A_z x(t) + b_z + e, parameters from ``m``'s prior (for
-    ``K`` regimes, default those the path uses); they go into ``globals_out`` when given."""
-    K = int(z.max()) + 1 if K is None else int(K)
+    ``K`` regimes; default: all of the model's when it has a pause, else those the path uses, which keeps the draws
+    of models without one as they were); they go into ``globals_out`` when given."""
+    if K is None:
+        K = m.n_regimes if getattr(m, "rest", 0) > 0 else int(z.max()) + 1
+    K = int(K)
     A = np.eye(d) + rng.normal(0.0, m.a_scale, size=(K, d, d))
     b = rng.normal(0.0, m.b_scale, size=(K, d))
     sd = np.exp(rng.normal(np.log(m.noise_scale), m.noise_spread, size=(K, d)))
@@ -277,7 +280,7 @@ def sbc_arhmm(rep: int, n_frames: int, n_draws: int) -> float:
     K, d = 4, 2
     m = ARHMM(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("arhmm"))
     z = _sticky_path(rng, m, K, n_frames - 1)
-    x = _switching_ar(rng, m, z, d, K=K if m.rest > 0 else None)  # (the draws of a model without a pause unchanged)
+    x = _switching_ar(rng, m, z, d)
     space = build_states(_memory_demos(x), "K", standardize=False)
     m.fit(space)
     post = m.posterior(space, n_draws, seed=rep)
@@ -320,7 +323,7 @@ def sbc_slds(rep: int, n_frames: int, n_draws: int) -> float:
     K, d = 4, 2
     m = SLDS(n_regimes=K, num_steps=400, min_steps=100, progress=False, random_state=rep, **_sbc_fit("slds"))
     z = _sticky_path(rng, m, K, n_frames - 1)
-    s = _switching_ar(rng, m, z, d, K=K if m.rest > 0 else None)  # (the draws of a model without rest unchanged)
+    s = _switching_ar(rng, m, z, d)
     r = np.exp(rng.normal(np.log(m.obs_noise_scale), m.obs_noise_spread, size=d))
     y = s + rng.normal(0.0, 1.0, size=s.shape) * np.sqrt(r**2 + m.obs_noise_floor**2)
     space = build_states(_memory_demos(y), "K", standardize=False)

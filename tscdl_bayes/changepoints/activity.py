@@ -96,6 +96,12 @@ class ContextStatistics:
         self.axes_ = vt[:keep].T / np.maximum(s[:keep] / np.sqrt(len(z)), 1e-8)
         return self._statistics(space)
 
+    def _set_duration(self, space: StateSpace, Y: list[np.ndarray], wanted: int, knob: str | None = None) -> str | None:
+        """``duration_``: the minimum segment ``wanted``, at most half the shortest demo; returns the short-demo
+        warning (:meth:`_short_demo_warning`) or None."""
+        self.duration_ = max(1, min(int(wanted), int(min(len(y) for y in Y)) // 2 or 1))
+        return self._short_demo_warning(space, int(wanted), knob)
+
     def _short_demo_warning(self, space: StateSpace, wanted: int, knob: str | None = None) -> str | None:
         """One line (also issued as a :class:`~tscdl_bayes.errors.DomainWarning`) when the minimum duration leaves a
         demo of median length room for at most three segments, or was cut to half the shortest demo; None otherwise.
@@ -301,9 +307,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         Y = self._fit_statistics(space)
         # a context window that straddles two activities mixes them for about one width; a regime must outlast
         # that, or the mixed windows become a "transition regime" of their own
-        wanted = int(self.min_duration) if self.min_duration > 0 else 2 * int(self.width_)
-        self.duration_ = max(1, min(wanted, int(min(len(y) for y in Y)) // 2 or 1))
-        short = self._short_demo_warning(space, wanted)
+        short = self._set_duration(space, Y, self.min_duration if self.min_duration > 0 else 2 * int(self.width_))
         self.power_ = 1.0 / self.width_ if self.power <= 0 else float(self.power)
         rng = np.random.default_rng(self.random_state)
         fits, bounds = {}, {}

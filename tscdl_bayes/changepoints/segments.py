@@ -215,8 +215,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         Y = self._fit_statistics(space)
         w = int(self.width_)
         wanted = int(self.min_duration) if self.min_duration > 0 else int(round(self.min_widths * w))
-        self.duration_ = max(1, min(wanted, int(min(len(y) for y in Y)) // 2 or 1))
-        short = self._short_demo_warning(space, wanted, "min_widths")
+        short = self._set_duration(space, Y, wanted, "min_widths")
         self.power_ = 1.0 / w if self.power <= 0 else float(self.power)
         # within-segment covariance: half the covariance of differences one context width apart (or as far apart
         # as the longest demo allows; the identity when no demo has two frames)

@@ -14,7 +14,7 @@ over stacked windows (Moldovan's duality). This model writes the switched system
     z_0 ~ Cat(pi0 P),  z_{t+1} ~ Cat(P_{z_t})     one chain law shared by all demos
     x(t+1) | x(t), z_t = k  ~  N(A_k x(t) + b_k, Q_k)          t = 0..T-2, each demo
 
-With ``rest`` = c > 0 (the preset's c = 1) the last regime is a pause: A = I and b = 0, pinned (its noise learned);
+With ``rest`` = c > 0 (an option; the ``slds`` preset's c = 1) the last regime is a pause: A = I and b = 0, pinned (its noise learned);
 every other row is P_k ~ Dir(alpha beta + kappa e_k + c e_rest) and the pause's own Dir(alpha beta + c e_rest). A
 stop (a dwell on a target, a grasp, the final hold) is then a cheap visit to one shared regime, not a motion regime
 of its own or the tail of the motion before it; the start gives the pause the steps it explains at least as well as
@@ -297,9 +297,8 @@ class ARHMM(ChangepointModel):
         return True
 
     def _rest_sd(self, init: RegimeInit) -> np.ndarray:
-        """The pause's starting noise sd: the motions' median (per dimension) over the regimes the start uses. A pause
-        started at the prior's centre would be far less likely than a motion for steps as noisy as the data's, and
-        the SVI would leave it unused."""
+        """The pause's starting noise sd: the motions' median (per dimension) over the regimes the start uses, so it
+        starts as noisy as the data's steps (``relabel_with_rest`` then sets it from the stops it takes)."""
         used = init.sd[init.used] if init.used.any() else init.sd
         return np.median(used, axis=0)
 
@@ -433,25 +432,17 @@ class ARHMM(ChangepointModel):
             return (("kmeans", 1), ("temporal", 1), ("temporal", 2))[restart % 3]
         return self.init_start, 1
 
-    def _initial(self, space: StateSpace, seed: int, restart: int = 0, n_regimes: int | None = None) -> RegimeInit:
-        """The start of restart ``restart``, over ``n_regimes`` regimes (default: all K; with the pause regime the
-        motions get K - 1, then the pause, the last, takes the stops among them: ``_rest_takes_stops``)."""
-        if n_regimes is None and self._has_rest:
-            init = ARHMM._initial(self, space, seed, restart, n_regimes=self.n_regimes - 1)
-            init = with_rest(init, self._rest_sd(init))
-            if self._rest_takes_stops:
-                win = stack_windows(space, 2, "forward")
-                bounds = [(int(win.rows(i)[0]), int(win.rows(i)[-1]) + 1) for i in range(len(space.states))]
-                init = relabel_with_rest(init, win.X, bounds, space.dim, dwell=self.init_dwell, a_scale=self.a_scale,
-                                         b_scale=self.b_scale, noise_floor=self.noise_floor, noise_rank=self._rank)
-            return init
+    def _initial(self, space: StateSpace, seed: int, restart: int = 0) -> RegimeInit:
+        """The start of restart ``restart`` over all K regimes; with the pause regime the motions get K - 1, the pause
+        is appended, and it takes the stops among them (``_rest_takes_stops``)."""
         start, chunk = self._start_of(restart)
-        K = self.n_regimes if n_regimes is None else int(n_regimes)
         win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
         bounds = []
         for i in range(len(space.states)):
             rows = win.rows(i)
             bounds.append((int(rows[0]), int(rows[-1]) + 1))
+        rest = self._has_rest
+        K = self.n_regimes - 1 if rest else self.n_regimes
         if self._M > 1:
             return initial_substates(
                 win.X, bounds, space.dim, n_regimes=K, substates=self._M,
@@ -459,7 +450,7 @@ class ARHMM(ChangepointModel):
                 noise_floor=self.noise_floor, noise_rank=self._rank, dwell=self.init_dwell, em_iters=self.init_em_iters,
                 merge=self.init_merge, seed=seed,
             )
-        return initial_regimes(
+        init = initial_regimes(
             win.X,
             bounds,
             space.dim,
@@ -475,6 +466,13 @@ class ARHMM(ChangepointModel):
             start=start,
             chunk=chunk,
         )
+        if not rest:
+            return init
+        init = with_rest(init, self._rest_sd(init))
+        if self._rest_takes_stops:
+            init = relabel_with_rest(init, win.X, bounds, space.dim, dwell=self.init_dwell, a_scale=self.a_scale,
+                                     b_scale=self.b_scale, noise_floor=self.noise_floor, noise_rank=self._rank)
+        return init
 
     def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:
         """Variational parameters at the initial regimes; unused regimes at their prior. With sub-states, the
