@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from tscdl_bayes.inference.hmm import hmm_smoother
-from tscdl_bayes.inference.hsmm import expanded_dense, hsmm_sample, hsmm_smoother
+from tscdl_bayes.inference.hsmm import expanded_dense, hsmm_counts, hsmm_sample, hsmm_smoother
 
 
 def _chain(K, D, T, seed, n=2):
@@ -67,3 +67,25 @@ def test_sampled_paths_follow_the_exact_marginals_and_respect_the_minimum_durati
         change = np.flatnonzero(p[1:] != p[:-1]) + 1
         runs = np.diff(np.concatenate([[0], change, [len(p)]]))
         assert np.all(runs >= D)
+
+
+def test_counts_of_sampled_paths_average_to_the_smoothers_expected_counts():
+    """hsmm_counts is the Gibbs sampler's sufficient statistic: over exact path draws its mean is the smoother's
+    expected tail stays, changes and first regimes (padding ignored: the second sequence is shorter)."""
+    K, D, T = 3, 3, 12
+    log_pi, log_a, log_1ma, log_B, loglik = _chain(K, D, T, seed=7, n=1)
+    S = 4000
+    rep = lambda x: np.repeat(x, S, axis=0)  # noqa: E731
+    lengths = np.tile([T, T - 4], S // 2)
+    paths = hsmm_sample(rep(log_pi), rep(log_a), rep(log_1ma), rep(log_B), rep(loglik), lengths, D,
+                        np.random.default_rng(1))
+    post = hsmm_smoother(np.repeat(log_pi, 2, 0), np.repeat(log_a, 2, 0), np.repeat(log_1ma, 2, 0),
+                         np.repeat(log_B, 2, 0), np.repeat(loglik, 2, 0), np.array([T, T - 4]), D)
+    stays, changes, first = hsmm_counts(paths, lengths, K, D)
+    np.testing.assert_allclose(stays / (S // 2), post.stays.sum(0), atol=0.06)
+    np.testing.assert_allclose(changes / (S // 2), post.exits.sum(0), atol=0.04)
+    np.testing.assert_allclose(first / (S // 2), post.first.sum(0), atol=0.04)
+    # one path by hand: regimes 0 x4, 2 x3, 1 x5 with D = 3 -> tail stays 1, 0, 2; changes 0->2, 2->1
+    s, c, f = hsmm_counts(np.array([[0, 0, 0, 0, 2, 2, 2, 1, 1, 1, 1, 1, 1]]), [12], 3, 3)
+    np.testing.assert_array_equal(s, [1, 2, 0])
+    assert c[0, 2] == 1 and c[2, 1] == 1 and c.sum() == 2 and f.tolist() == [1, 0, 0]

@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["HSMMPosterior", "hsmm_smoother", "hsmm_sample", "expanded_dense"]
+__all__ = ["HSMMPosterior", "hsmm_smoother", "hsmm_sample", "hsmm_counts", "expanded_dense"]
 
 _NEG = -np.inf
 
@@ -169,6 +169,22 @@ def hsmm_sample(log_pi, log_a, log_1ma, log_B, loglik, lengths, D: int, rng: np.
     for i in range(Bn):
         path[i, lengths[i]:] = path[i, lengths[i] - 1]
     return path
+
+
+def hsmm_counts(paths: np.ndarray, lengths, K: int, D: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sufficient statistics of regime paths (B, T), padded as :func:`hsmm_sample` pads them: tail stays (K,),
+    changes k -> j (K, K) and first regimes (K,), summed over the sequences. A regime visit of L steps holds
+    max(0, L - D) tail stays, and every visit but the last ends in a change; the counts of one path are what
+    :class:`HSMMPosterior`'s expected ``stays``, ``exits`` and ``first`` are for a posterior sure of that path."""
+    stays, exits, first = np.zeros(K), np.zeros((K, K)), np.zeros(K)
+    for path, n in zip(np.asarray(paths), np.asarray(lengths)):
+        z = path[: int(n)]
+        starts = np.flatnonzero(np.r_[True, z[1:] != z[:-1]])
+        ends = np.r_[starts[1:], len(z)]
+        np.add.at(stays, z[starts], np.maximum(0, ends - starts - D))
+        np.add.at(exits, (z[starts[1:] - 1], z[starts[1:]]), 1.0)
+        first[z[0]] += 1.0
+    return stays, exits, first
 
 
 def _draw(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
