@@ -17,8 +17,10 @@
    dynamics as a latent state seen through its sensor noise; ``activity`` on statistics drawn from its
    product-partition prior (the exact recursion and its draws; the context statistics are a transform of the data,
    not part of the generative model); ``activity-steps`` on three demos sharing a count and a balance drawn from
-   its prior (the counted recursion, the pooled posterior over (S, a) and the draws). ``activity-hsmm`` has no SBC
-   here.
+   its prior (the counted recursion, the pooled posterior over (S, a) and the draws); ``activity-hsmm`` on one
+   demo of statistics from its semi-Markov prior (the variational fit, its joint draws and the exact path sampler),
+   under the preset's vague prior on the regime means, under one whose regimes overlap (with q(theta), and with the
+   Gibbs sampler, ``sampler = "gibbs"``), and with the true globals.
 
 Results go to ``--out`` (JSON lines, one per fit, so an interrupted run resumes where it stopped; ``calibration.png``
 with the coverage curves and the rank histograms) and a table on stdout.
@@ -448,10 +450,82 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
     return _rank(rng, np.array(sims), first)
 
 
+def _hsmm_replicate(rep: int, n_frames: int, mean_precision: float | None):
+    """An ``activity-hsmm`` model set to the SBC's K = 3, D = 5, power 1 (and the regime means' prior precision),
+    its globals drawn from its priors, one demo of statistics and its regime path (see :func:`sbc_activity_hsmm`)."""
+    from tscdl_bayes.changepoints.activity import ActivityHSMM
+    from tscdl_bayes.inference.conjugate import nw_sample
+
+    rng = np.random.default_rng([18, rep])
+    p, D, K = 2, 5, 3
+    m = ActivityHSMM(min_regimes=K, max_regimes=K, random_state=rep)
+    m.width_, m.power_, m.duration_, m.n_regimes_ = 4, 1.0, D, K
+    if mean_precision is not None:
+        m._MEAN_PRECISION = float(mean_precision)
+    mu, lam = nw_sample(m._prior(K, p), rng)
+    g = {"mu": mu, "lam": lam, "stay": rng.beta(m.stay_a, m.stay_b, size=K),
+         "exit": np.stack([rng.dirichlet(np.full(K - 1, m.exit_conc)) for _ in range(K)]),
+         "init": rng.dirichlet(np.full(K, m.init_conc / K))}
+    while True:  # the chain conditioned on a complete last regime
+        z, k, c = np.zeros(n_frames, dtype=int), int(rng.choice(K, p=g["init"])), 0
+        for t in range(n_frames):
+            if t > 0:
+                if c < D - 1:
+                    c += 1
+                elif rng.random() >= g["stay"][k]:
+                    k, c = int(np.delete(np.arange(K), k)[rng.choice(K - 1, p=g["exit"][k])]), 0
+            z[t] = k
+        if c == D - 1:
+            break
+    y = np.stack([rng.multivariate_normal(mu[k], np.linalg.inv(lam[k])) for k in z])
+    return rng, m, g, y, z
+
+
+def sbc_activity_hsmm(rep: int, n_frames: int, n_draws: int, mean_precision: float | None = None,
+                      sampler: str = "vb") -> float:
+    """One SBC replicate of ``activity-hsmm``'s regime posterior, on its own prior: K = 3 regimes, globals from the
+    model's priors (Normal-Wishart means and precisions of the statistics, stay a_k ~ Beta(stay_a, stay_b), next
+    regime B[k] ~ Dir(exit_conc), first regime pi ~ Dir(init_conc / K)), then one demo of ``n_frames`` statistics:
+    each regime lasts D frames, then stays with probability a_k per frame (the chain of
+    :mod:`~tscdl_bayes.inference.hsmm`; a path whose last regime is shorter than D is drawn again, as the model
+    conditions on it), frames y(t) ~ N(mu_z, Lambda_z^-1), power 1 (independent statistics, counted once). K, D and
+    the power are set to the prior's; the fit is the preset's variational Bayes (``_fit_k``, q(theta) mean-field),
+    the draws are the model's own (``_draw_globals``, then ``_regime_paths``: exact FFBS per draw). The rank is that
+    of the first change at the statistics' resolution (``_refine``, which moves a change onto its frame using the
+    raw frames, is not part of this generative model).
+
+    Under the preset's vague prior on the regime means (``_MEAN_PRECISION``, ten within-regime sds) the regimes are
+    far apart, and about 95% of replicates have a posterior whose draws all agree on the first change: that tests
+    the sampler and the frame convention (a one-frame shift gives p ~ 1e-79), but hardly the spread. With
+    ``mean_precision = 1`` (means about one within-regime sd apart; the variant ``activity-hsmm|overlapping
+    regimes``, fitted under that same prior) about 70% of replicates are uncertain, and a likelihood tempered by a
+    wrong power (0.5) fails (p ~ 1e-4 on 100 replicates). ``sampler = "gibbs"`` draws the globals from the model's
+    Gibbs chain instead of q(theta) (``activity-hsmm|overlapping regimes, gibbs``)."""
+    rng, m, _, y, z = _hsmm_replicate(rep, n_frames, mean_precision)
+    _, q, _, _ = m._fit_k([y], m.n_regimes_, rep)
+    q.pop("R")
+    m.q_, m.stats_, m.sampler, m.progress = q, [y], sampler, False
+    _, paths = m._regime_paths([y], m._draw_globals(n_draws, rep), np.random.default_rng([18, rep, 1]))
+    return _rank(rng, np.array([_first_change(path) for path in paths[:, 0, :]]), _first_change(z))
+
+
+def sbc_activity_hsmm_known_globals(rep: int, n_frames: int, n_draws: int) -> float:
+    """``activity-hsmm``'s SBC with the globals fixed at their true values: the data sets of the overlapping-regimes
+    variant of :func:`sbc_activity_hsmm`, the paths drawn by the model's own exact sampler (``_regime_paths``) under
+    the simulated globals. It tests the semi-Markov recursion, its sampler and the frame convention apart from the
+    variational fit."""
+    rng, m, g, y, z = _hsmm_replicate(rep, n_frames, 1.0)
+    _, paths = m._regime_paths([y], [g] * n_draws, np.random.default_rng([18, rep, 1]))
+    return _rank(rng, np.array([_first_change(path) for path in paths[:, 0, :]]), _first_change(z))
+
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
 SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
        ("slds", sbc_slds, 60), ("slds|known globals", sbc_slds_known_globals, 60), ("activity", sbc_activity, 120),
-       ("activity-steps", sbc_activity_steps, 120))
+       ("activity-steps", sbc_activity_steps, 120), ("activity-hsmm", sbc_activity_hsmm, 120),
+       ("activity-hsmm|overlapping regimes", functools.partial(sbc_activity_hsmm, mean_precision=1.0), 120),
+       ("activity-hsmm|overlapping regimes, gibbs",
+        functools.partial(sbc_activity_hsmm, mean_precision=1.0, sampler="gibbs"), 120),
+       ("activity-hsmm|known globals", sbc_activity_hsmm_known_globals, 120))
 
 
 def rank_test(ranks: np.ndarray, bins: int = 5) -> tuple[np.ndarray, float]:

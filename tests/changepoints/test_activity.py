@@ -87,6 +87,38 @@ def test_same_seed_same_draws_and_global_draws_are_the_paths_draws(fitted):
     assert np.all(g1["dwell_time"][0] >= model.duration_)
 
 
+
+def test_gibbs_sampler_recovers_the_activities_and_keeps_draws_joint_and_reproducible(fitted):
+    """``sampler = "gibbs"``: the globals come from a blocked Gibbs chain started at q(theta). Its draws are
+    the ones behind the paths and the export, the same for the same seed whatever the number of draws, they move
+    (not one repeated theta) and they are not q(theta)'s."""
+    import copy
+
+    demos, space, vb = fitted
+    model = copy.deepcopy(vb)
+    model.sampler, model.progress = "gibbs", False
+    model.gibbs_burn, model.gibbs_thin = 20, 2
+    post = model.posterior(space, n_draws=12, seed=1)
+    true = [d.label_boundaries() for d in demos]
+    for s in range(0, 12, 4):
+        pred = [post.change_points(i, s) for i in range(len(demos))]
+        assert boundary_scores_many(true, pred, 3).f1 >= 0.8
+    for i in range(len(demos)):
+        assert post.p_transition[i].sum() == pytest.approx(2.0, abs=0.3)
+    g12, g5 = model.global_draws(12, seed=1), model.global_draws(5, seed=1)
+    np.testing.assert_array_equal(g12["regime_mean"][0][:5], g5["regime_mean"][0])
+    fresh = copy.deepcopy(vb)
+    fresh.sampler, fresh.progress, fresh.gibbs_burn, fresh.gibbs_thin = "gibbs", False, 20, 2
+    fresh._gibbs_cache = {}
+    np.testing.assert_array_equal(fresh.global_draws(12, seed=1)["stay"][0], g12["stay"][0])  # not a cache effect
+    means = g12["regime_mean"][0]
+    assert np.ptp(means, axis=0).max() > 0  # the chain moves
+    assert not np.allclose(means, vb.global_draws(12, seed=1)["regime_mean"][0])
+    again = model.posterior(space, n_draws=12, seed=1)
+    for pa, pb in zip(post.paths, again.paths):
+        np.testing.assert_array_equal(pa, pb)
+
+
 def test_segments_recover_each_demos_activities_and_draws_are_reproducible():
     demos = periodic_task(seed=1)
     space = build_states(demos, "K")

@@ -19,9 +19,20 @@ activity*:
 Inference: mean-field variational Bayes, q(z) q(theta), where q(z) is the *exact* posterior of the expanded chain
 given the expected log parameters (forward-backward) and q(theta) is conjugate (Bishop 2006, 10.2; Beal 2003 for
 HMMs). K is chosen by the evidence lower bound over ``min_regimes..max_regimes``, each started from k-means on the
-statistics (``restarts`` seeds). Posterior: S joint draws — theta_s ~ q(theta), then one regime path z_s ~ p(z | y,
-theta_s) by forward filtering backward sampling — and per-frame P(regime changes after t) averaged exactly over the
-draws (the same draws :meth:`global_draws` exports, for the same seed).
+statistics (``restarts`` seeds). Posterior: S joint draws — theta_s, then one regime path z_s ~ p(z | y, theta_s) by
+forward filtering backward sampling — and per-frame P(regime changes after t) averaged exactly over the draws (the
+same draws :meth:`global_draws` exports, for the same seed). theta_s comes from one of two samplers (``sampler``):
+
+- ``"vb"`` (default): theta_s ~ q(theta), independent draws. Mean-field q(theta) ignores how theta and z depend
+  on each other, and is too sure of a fit that absorbs a short regime into its neighbour (the SBC of
+  ``benchmarks/calibration.py`` fails with overlapping regimes: p < 0.001).
+- ``"gibbs"``: a blocked Gibbs chain on the fitted statistics, started from a draw of q(theta) and alternating
+  z ~ p(z | y, theta) (exact FFBS on the expanded chain, all demos) with theta ~ p(theta | z, y) (conjugate: the
+  Normal-Wishart posterior of the frames each regime holds, with the same tempering power; Beta(stay_a + tail
+  stays, stay_b + changes out); Dir(exit_conc + changes k -> j); Dir(init_conc / K + first regimes)), ``gibbs_burn``
+  sweeps discarded, then every ``gibbs_thin``-th kept. It targets the exact posterior over (theta, z) for the chosen
+  K, and passes the same SBC (p = 0.33 and 0.21 on two sets of 200), at about ``gibbs_burn + S gibbs_thin``
+  forward-backward passes over the fitted demos.
 
 Frame convention: regime z(t) belongs to frame t (frames 0..T-1), so a change between t and t+1 has transition state
 x(t), the last frame before the regime changes (paper Section III-A).
@@ -41,8 +52,8 @@ from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
 from tscdl_bayes.errors import DomainWarning
-from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
-from tscdl_bayes.params import Bool, Float, Int, Optional
+from tscdl_bayes.inference.hsmm import hsmm_counts, hsmm_sample, hsmm_smoother
+from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["ActivityHSMM", "ContextStatistics"]
@@ -180,6 +191,9 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     power : likelihood power (0: 1 / context width; 1: untempered)
     max_iter, tol : variational iterations per fit and the relative bound change that stops them
     restarts : k-means starts per K
+    sampler : where the posterior's global draws come from: ``"vb"`` (q(theta)) or ``"gibbs"`` (a blocked Gibbs
+        chain started from q(theta); module docstring)
+    gibbs_burn, gibbs_thin : sweeps of the Gibbs chain discarded, and kept one in how many
     frame_shrinkage : added to the diagonal of each regime's single-frame covariance (standardised units)
     frame_power : power of the single-frame likelihood that places each change on its frame (0: 1 / the frames'
         integrated autocorrelation time, :func:`~tscdl_bayes.context.correlation_time`)
@@ -187,11 +201,15 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     """
 
     name = "activity-hsmm"
+    #: a regime mean's prior precision in units of the regime's own (mu_k ~ N(0, (0.01 Lambda_k)^-1): vague, ten
+    #: within-regime sds)
+    _MEAN_PRECISION = 0.01
 
     param_specs = {
         "min_regimes": Int(lo=2), "max_regimes": Int(lo=2, hi=50), "prior_scale": Float(gt=0),
         "prior_dof": Float(gt=0), "stay_a": Float(gt=0), "stay_b": Float(gt=0), "exit_conc": Float(gt=0),
         "init_conc": Float(gt=0), "max_iter": Int(lo=1), "tol": Float(gt=0), "restarts": Int(lo=1),
+        "sampler": Choice("vb", "gibbs"), "gibbs_burn": Int(lo=0), "gibbs_thin": Int(lo=1),
     }
 
     def __init__(
@@ -213,6 +231,9 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         max_iter: int = 40,
         tol: float = 1e-5,
         restarts: int = 1,
+        sampler: str = "vb",
+        gibbs_burn: int = 50,
+        gibbs_thin: int = 2,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
@@ -234,6 +255,9 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         self.max_iter = max_iter
         self.tol = tol
         self.restarts = restarts
+        self.sampler = sampler
+        self.gibbs_burn = gibbs_burn
+        self.gibbs_thin = gibbs_thin
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
         self.progress = progress
@@ -244,7 +268,8 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     def _prior(self, K: int, p: int) -> NormalWishart:
         nu = p + self.prior_dof
         W = np.eye(p) / (nu * self.prior_scale**2)  # E[Lambda] = nu W = I / prior_scale^2
-        return NormalWishart(np.zeros((K, p)), np.full(K, 0.01), np.repeat(W[None], K, 0), np.full(K, nu))
+        return NormalWishart(np.zeros((K, p)), np.full(K, self._MEAN_PRECISION), np.repeat(W[None], K, 0),
+                             np.full(K, nu))
 
     def _expected_chain(self, q):
         qa, qb, qB, qpi = q["stay"][0], q["stay"][1], q["exit"], q["init"]
@@ -321,9 +346,12 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         K = max(bounds, key=bounds.get)
         bound, self.q_, history, converged = fits[K]
         self.n_regimes_ = K
+        self.stats_ = Y  # the fitted statistics: the Gibbs sampler's data
+        self._gibbs_cache: dict = {}
         self._fit_frames(space, self.q_.pop("R"))
         self.diagnostics_ = {
             "inference": "vb",
+            "sampler": self.sampler,
             "context_width": int(self.width_),
             "min_duration": int(self.duration_),
             "power": float(self.power_),
@@ -366,19 +394,72 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             raise RuntimeError("ActivityHSMM is not fitted: call fit(space) first")
 
     def _draw_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
-        """Joint draws theta_s ~ q(theta); draw s uses its own stream SeedSequence([seed, s]), so the same s is
-        the same draw here and in :meth:`global_draws`."""
+        """Joint draws of theta, from q(theta) or the Gibbs chain (``sampler``). With ``"vb"`` draw s uses its own
+        stream SeedSequence([seed, s]); with ``"gibbs"`` the chain's stream is SeedSequence([seed, 2]) and draw s is
+        its (burn + s thin)-th sweep. Either way the same s is the same draw here and in :meth:`global_draws`,
+        whatever ``n_draws``."""
         self._check_fitted()
-        q, out = self.q_, []
+        if self.sampler == "gibbs":
+            return self._gibbs_globals(int(n_draws), seed)
+        return [self._q_draw(np.random.default_rng(np.random.SeedSequence([0 if seed is None else int(seed), s])))
+                for s in range(int(n_draws))]
+
+    def _q_draw(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        q = self.q_
+        mu, lam = nw_sample(q["nw"], rng)
+        a = rng.beta(*q["stay"])
+        Bm = np.stack([rng.dirichlet(row) for row in q["exit"]])
+        pi = rng.dirichlet(q["init"])
+        return {"mu": mu, "lam": lam, "stay": a, "exit": Bm, "init": pi}
+
+    def _gibbs_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
+        """Blocked Gibbs over (theta, z) on the fitted statistics (module docstring); the kept thetas. The chain is
+        kept per seed and extended when more draws are asked for, so draw s does not depend on ``n_draws``."""
+        from tqdm.auto import tqdm
+
         base = 0 if seed is None else int(seed)
-        for s in range(int(n_draws)):
-            rng = np.random.default_rng(np.random.SeedSequence([base, s]))
-            mu, lam = nw_sample(q["nw"], rng)
-            a = rng.beta(*q["stay"])
-            Bm = np.stack([rng.dirichlet(row) for row in q["exit"]])
-            pi = rng.dirichlet(q["init"])
-            out.append({"mu": mu, "lam": lam, "stay": a, "exit": Bm, "init": pi})
-        return out
+        if not hasattr(self, "_gibbs_cache"):
+            self._gibbs_cache = {}
+        chain = self._gibbs_cache.setdefault(base, {"kept": [], "sweeps": 0, "state": None, "rng": None})
+        burn, thin = int(self.gibbs_burn), int(self.gibbs_thin)
+        need = burn + n_draws * thin
+        if chain["sweeps"] < need:
+            Y = self.stats_
+            lengths = np.array([len(y) for y in Y])
+            Bn, T, K, D = len(Y), int(lengths.max()), self.n_regimes_, self.duration_
+            X = np.concatenate(Y)
+            prior = self._prior(K, X.shape[1])
+            if chain["state"] is None:
+                chain["rng"] = np.random.default_rng(np.random.SeedSequence([base, 2]))
+                chain["state"] = self._q_draw(chain["rng"])
+            rng, g = chain["rng"], chain["state"]
+            off = ~np.eye(K, dtype=bool)
+            bar = tqdm(total=need - chain["sweeps"], desc="Gibbs sweeps", leave=False,
+                       disable=(None if self.progress is None else not self.progress))
+            while chain["sweeps"] < need:
+                ll = np.zeros((Bn, T, K))
+                for i, y in enumerate(Y):
+                    ll[i, : lengths[i]] = self._loglik(g["mu"], g["lam"], y)
+                with np.errstate(divide="ignore"):
+                    z = hsmm_sample(np.broadcast_to(np.log(g["init"]), (Bn, K)),
+                                    np.broadcast_to(np.log(g["stay"]), (Bn, K)),
+                                    np.broadcast_to(np.log1p(-g["stay"]), (Bn, K)),
+                                    np.broadcast_to(np.log(_with_diagonal(g["exit"], 0.0)), (Bn, K, K)),
+                                    ll, lengths, D, rng)
+                R = np.eye(K)[np.concatenate([z[i, : lengths[i]] for i in range(Bn)])]
+                mu, lam = nw_sample(nw_posterior(prior, X, R, self.power_), rng)
+                stays, changes, first = hsmm_counts(z, lengths, K, D)
+                exits = changes[off].reshape(K, K - 1)
+                g = {"mu": mu, "lam": lam, "stay": rng.beta(self.stay_a + stays, self.stay_b + changes.sum(1)),
+                     "exit": np.stack([rng.dirichlet(self.exit_conc + exits[k]) for k in range(K)]),
+                     "init": rng.dirichlet(self.init_conc / K + first)}
+                chain["sweeps"] += 1
+                if chain["sweeps"] > burn and (chain["sweeps"] - burn - 1) % thin == 0:
+                    chain["kept"].append(g)
+                bar.update()
+            bar.close()
+            chain["state"] = g
+        return chain["kept"][:n_draws]
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """For the ArviZ export: regime means of the statistics, tail stay probability, expected dwell in frames
@@ -402,16 +483,13 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         maha = np.einsum("nki,kij,nkj->nk", diff, lam, diff)
         return self.power_ * (0.5 * logdet[None] - 0.5 * p * np.log(2 * np.pi) - 0.5 * maha)
 
-    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
-        self._check_fitted()
-        if space.dim != self.dim_:
-            raise ValueError(f"the model was fitted on {self.dim_}-d states, these are {space.dim}-d")
-        Y = self._statistics(space)
+    def _regime_paths(self, Y: list[np.ndarray], draws: list[dict], sample_rng: np.random.Generator):
+        """For the statistics ``Y`` of each demo and joint draws theta_s of the globals: the regime occupancy averaged
+        over the draws (B, T, K; the exact smoother per draw) and one path z_s ~ p(z | y, theta_s) per draw (S, B,
+        T; forward filtering, backward sampling), both at the statistics' resolution, before ``_refine``."""
         lengths = np.array([len(y) for y in Y])
         Bn, T, K, D = len(Y), int(lengths.max()), self.n_regimes_, self.duration_
-        S = max(1, int(n_draws))
-        draws = self._draw_globals(S, seed)
-        sample_rng = np.random.default_rng(np.random.SeedSequence([0 if seed is None else int(seed), S, 1]))
+        S = len(draws)
         chunk = max(1, int(2e7 // max(1, Bn * T * K * D)))
         occupancy = np.zeros((Bn, T, K))
         paths = np.zeros((S, Bn, T), dtype=np.int64)
@@ -433,7 +511,19 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             post = hsmm_smoother(lp, la, l1, lB, ll, lens, D)
             occupancy += post.occupancy.reshape(n, Bn, T, K).sum(0)
             paths[lo : lo + n] = hsmm_sample(lp, la, l1, lB, ll, lens, D, sample_rng).reshape(n, Bn, T)
-        occupancy /= S
+        return occupancy / S, paths
+
+    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
+        self._check_fitted()
+        if space.dim != self.dim_:
+            raise ValueError(f"the model was fitted on {self.dim_}-d states, these are {space.dim}-d")
+        Y = self._statistics(space)
+        lengths = np.array([len(y) for y in Y])
+        Bn, T, K = len(Y), int(lengths.max()), self.n_regimes_
+        S = max(1, int(n_draws))
+        draws = self._draw_globals(S, seed)
+        sample_rng = np.random.default_rng(np.random.SeedSequence([0 if seed is None else int(seed), S, 1]))
+        occupancy, paths = self._regime_paths(Y, draws, sample_rng)
         # each change placed on its frame by the single-frame regimes (``_refine``)
         entry = np.zeros((Bn, T))
         for i, y in enumerate(Y):
