@@ -9,6 +9,11 @@
    (hi - lo, frames), the mean signed error of the posterior median (median - truth, matched transitions), and the
    boundary F1 per seed (mean and worst decile). Next to them, on the same true transitions, the jackknife window of
    the point estimate (``tscdl-point`` with the jackknife, Section IV-B), read as mean +- z_q sd.
+   Transition times live on a frame grid, so a central q interval of the draws holds a posterior mass of at least
+   q, and more when the posterior is sure (every draw on one frame: mass 1, width 0). A calibrated model covers the
+   matched transitions at the rate of that attained mass, not of q: ``c90|m`` (coverage of the matched
+   transitions) is printed beside ``att90`` (the mean mass the 90% intervals hold; ``attained0.9`` in
+   ``summary.json``).
 2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the
    true first transition time among the posterior draws' first transition times (ties broken at random); a rank
    histogram and a chi-square test of uniformity (``SBC``). ``bayes-dpgmm`` is run with window 1 (its prior is a
@@ -85,6 +90,7 @@ def score_bayesian(seg, task) -> list[dict]:
                 for q in LEVELS:
                     lo, hi = _central(times, q)
                     rec[f"lo{q}"], rec[f"hi{q}"] = lo, hi
+                    rec[f"mass{q}"] = float(np.mean((times >= lo) & (times <= hi)))
             rows.append(rec)
     pred_all = res.predicted_frames(0.5)
     _, _, f1 = boundary_scores_many([task.truth[d] for d in res.demo_ids], [pred_all[d] for d in res.demo_ids], TOL)
@@ -155,6 +161,11 @@ def summarise(records: list[dict], models, conditions, jk_seeds=()) -> dict:
                 entry[f"coverage{q}"] = float(np.sum(cov) / len(rows))
                 entry[f"width{q}"] = float(np.mean([row[f"hi{q}"] - row[f"lo{q}"] for row in matched])) \
                     if matched else float("nan")
+            for q in LEVELS:  # coverage given a match, beside the posterior mass the intervals hold (module doc)
+                entry[f"coverage_matched{q}"] = float(np.mean([row[f"lo{q}"] <= row["truth"] <= row[f"hi{q}"]
+                                                               for row in matched])) if matched else float("nan")
+                mass = [row[f"mass{q}"] for row in matched if f"mass{q}" in row]
+                entry[f"attained{q}"] = float(np.mean(mass)) if mass and len(mass) == len(matched) else float("nan")
             err = [row["median"] - row["truth"] for row in matched]
             entry["median_error"] = float(np.mean(err)) if err else float("nan")
             entry["abs_median_error"] = float(np.mean(np.abs(err))) if err else float("nan")
@@ -679,13 +690,14 @@ def main(argv=None) -> int:
     print(f"calibration: synthetic task, {args.demos} demos, {which} {seeds[0]}..{seeds[-1]} "
           f"({len(seeds)}; tuning seeds {TUNING_SEEDS[0]}..{TUNING_SEEDS[-1]}), tol +-{TOL}")
     head = (f"{'model':<12} {'condition':<14} {'n':>4} " + " ".join(f"cov{int(100 * q):>2}" for q in LEVELS)
-            + f" {'w90':>5} {'bias':>6} {'|err|':>5} {'F1':>5} {'F1 p10':>6}")
+            + f" {'w90':>5} {'bias':>6} {'|err|':>5} {'F1':>5} {'F1 p10':>6} {'c90|m':>6} {'att90':>6}")
     print(head)
     fmt = lambda v, w, p: f"{v:>{w}.{p}f}" if v is not None and np.isfinite(v) else f"{'-':>{w}}"  # noqa: E731
     for (m, cond), e in summary.items():
         print(f"{m:<12} {cond:<14} {e['n_true']:>4} " + " ".join(fmt(e[f'coverage{q}'], 5, 2) for q in LEVELS)
               + f" {fmt(e['width0.9'], 5, 2)} {fmt(e['median_error'], 6, 2)} {fmt(e['abs_median_error'], 5, 2)}"
-              + f" {fmt(e.get('f1_mean'), 5, 2)} {fmt(e.get('f1_worst_decile'), 6, 2)}")
+              + f" {fmt(e.get('f1_mean'), 5, 2)} {fmt(e.get('f1_worst_decile'), 6, 2)}"
+              + f" {fmt(e.get('coverage_matched0.9'), 6, 3)} {fmt(e.get('attained0.9'), 6, 3)}")
     for m, (counts, p) in sbc.items():
         print(f"SBC {m}: {int(counts.sum())} replicates, rank histogram {counts.tolist()}, chi-square p = {p:.3f}")
     (args.out / "summary.json").write_text(json.dumps(

@@ -396,7 +396,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     def _draw_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
         """Joint draws of theta, from q(theta) or the Gibbs chain (``sampler``). With ``"vb"`` draw s uses its own
         stream SeedSequence([seed, s]); with ``"gibbs"`` the chain's stream is SeedSequence([seed, 2]) and draw s is
-        its (burn + s thin)-th sweep. Either way the same s is the same draw here and in :meth:`global_draws`,
+        its (burn + 1 + s thin)-th sweep. Either way the same s is the same draw here and in :meth:`global_draws`,
         whatever ``n_draws``."""
         self._check_fitted()
         if self.sampler == "gibbs":
@@ -414,14 +414,16 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
 
     def _gibbs_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
         """Blocked Gibbs over (theta, z) on the fitted statistics (module docstring); the kept thetas. The chain is
-        kept per seed and extended when more draws are asked for, so draw s does not depend on ``n_draws``."""
+        kept per seed (and burn, thin) and extended when more draws are asked for, so draw s does not depend on
+        ``n_draws``; a refit starts afresh."""
         from tqdm.auto import tqdm
 
         base = 0 if seed is None else int(seed)
+        burn, thin = int(self.gibbs_burn), int(self.gibbs_thin)
         if not hasattr(self, "_gibbs_cache"):
             self._gibbs_cache = {}
-        chain = self._gibbs_cache.setdefault(base, {"kept": [], "sweeps": 0, "state": None, "rng": None})
-        burn, thin = int(self.gibbs_burn), int(self.gibbs_thin)
+        chain = self._gibbs_cache.setdefault((base, burn, thin),
+                                             {"kept": [], "sweeps": 0, "state": None, "rng": None})
         need = burn + n_draws * thin
         if chain["sweeps"] < need:
             Y = self.stats_
