@@ -117,6 +117,16 @@ def test_gibbs_sampler_recovers_the_activities_and_keeps_draws_joint_and_reprodu
     again = model.posterior(space, n_draws=12, seed=1)
     for pa, pb in zip(post.paths, again.paths):
         np.testing.assert_array_equal(pa, pb)
+    assert model.gibbs_diagnostics_["kept"] == 12 and model.gibbs_diagnostics_["rhat_changes"] < 1.1
+
+
+def test_split_rhat_flags_a_chain_that_drifts():
+    from tscdl_bayes.changepoints.activity import _split_rhat
+
+    rng = np.random.default_rng(0)
+    assert _split_rhat(rng.normal(size=400)) < 1.05
+    assert _split_rhat(np.r_[rng.normal(size=200), 3 + rng.normal(size=200)]) > 1.5
+    assert _split_rhat(np.full(50, 2.0)) == 1.0
 
 
 def test_segments_recover_each_demos_activities_and_draws_are_reproducible():

@@ -59,6 +59,20 @@ from tscdl_bayes.states import StateSpace
 __all__ = ["ActivityHSMM", "ContextStatistics"]
 
 
+def _split_rhat(x: np.ndarray) -> float:
+    """Split R-hat (Gelman et al. 2013, 11.4) of one chain's draws: its two halves as two chains; 1.0 when there are
+    fewer than 4 draws or the draws do not vary."""
+    n = len(x) // 2
+    if n < 2:
+        return 1.0
+    halves = np.stack([x[:n], x[len(x) - n:]])
+    W = halves.var(axis=1, ddof=1).mean()
+    B = n * halves.mean(axis=1).var(ddof=1)
+    if W <= 0:
+        return 1.0 if B <= 0 else float("inf")
+    return float(np.sqrt(((n - 1) / n * W + B / n) / W))
+
+
 def _off_diagonal(M: np.ndarray) -> np.ndarray:
     """(..., K, K) -> (..., K, K-1): each row without its diagonal entry."""
     K = M.shape[-1]
@@ -423,7 +437,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         if not hasattr(self, "_gibbs_cache"):
             self._gibbs_cache = {}
         chain = self._gibbs_cache.setdefault((base, burn, thin),
-                                             {"kept": [], "sweeps": 0, "state": None, "rng": None})
+                                             {"kept": [], "changes": [], "sweeps": 0, "state": None, "rng": None})
         need = burn + n_draws * thin
         if chain["sweeps"] < need:
             Y = self.stats_
@@ -458,9 +472,20 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
                 chain["sweeps"] += 1
                 if chain["sweeps"] > burn and (chain["sweeps"] - burn - 1) % thin == 0:
                     chain["kept"].append(g)
+                    chain["changes"].append(float(changes.sum()))
                 bar.update()
             bar.close()
             chain["state"] = g
+        rhat = _split_rhat(np.asarray(chain["changes"][:n_draws]))
+        self.gibbs_diagnostics_ = {"sweeps": burn + n_draws * thin, "kept": n_draws, "rhat_changes": rhat}
+        if hasattr(self, "diagnostics_"):
+            self.diagnostics_["gibbs"] = dict(self.gibbs_diagnostics_)
+        if rhat > 1.1:
+            from tscdl_bayes.inference.svi import ConvergenceWarning
+
+            warnings.warn(f"activity-hsmm: the Gibbs chain may not have mixed (split R-hat of the number of changes "
+                          f"{rhat:.2f} > 1.1 over {n_draws} draws); raise changepoints.gibbs_burn or "
+                          f"changepoints.gibbs_thin", ConvergenceWarning, stacklevel=3)
         return chain["kept"][:n_draws]
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
