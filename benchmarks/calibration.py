@@ -529,6 +529,7 @@ def sbc_activity_hsmm_known_globals(rep: int, n_frames: int, n_draws: int) -> fl
     _, paths = m._regime_paths([y], [g] * n_draws, np.random.default_rng([18, rep, 1]))
     return _rank(rng, np.array([_first_change(path) for path in paths[:, 0, :]]), _first_change(z))
 
+
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
 SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
        ("slds", sbc_slds, 60), ("slds|known globals", sbc_slds_known_globals, 60), ("activity", sbc_activity, 120),
