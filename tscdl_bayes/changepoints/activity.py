@@ -470,12 +470,12 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
                      "exit": np.stack([rng.dirichlet(self.exit_conc + exits[k]) for k in range(K)]),
                      "init": rng.dirichlet(self.init_conc / K + first)}
                 chain["sweeps"] += 1
+                chain["state"] = g  # per sweep: an interrupted chain resumes from its last finished sweep
                 if chain["sweeps"] > burn and (chain["sweeps"] - burn - 1) % thin == 0:
                     chain["kept"].append(g)
                     chain["changes"].append(float(changes.sum()))
                 bar.update()
             bar.close()
-            chain["state"] = g
         rhat = _split_rhat(np.asarray(chain["changes"][:n_draws]))
         self.gibbs_diagnostics_ = {"sweeps": burn + n_draws * thin, "kept": n_draws, "rhat_changes": rhat}
         if hasattr(self, "diagnostics_"):
