@@ -13,7 +13,10 @@ that folder's kinematics:
   steps; its Viterbi path's changes are its transitions.
 
 Per method: boundary F1 within +-tol frames (0.3 s at 10 Hz), frame NMI of the implied segments, and the predicted
-and true numbers of transitions (all from :mod:`tscdl_bayes.metrics`, as ``summary.json`` computes them). Defaults
+and true numbers of transitions (all from :mod:`tscdl_bayes.metrics`, as ``summary.json`` computes them). For the
+Bayesian presets also their credible intervals (the preset's ``posterior.interval``, 90%) on real data: ``cov``, the
+share of true transitions inside the interval of the prediction matched to them (unmatched: not covered), ``cov|m``
+the same over the matched ones only, and the mean ``width`` in frames. Defaults
 are chosen on the ``tune`` tasks only; ``--split report`` (the default) runs the others, whose figures the README
 publishes.
 
@@ -96,15 +99,34 @@ def run_preset(name, demos, seed=0, overrides=None):
     seg.fit(demos)
     result = seg.result_
     frames = result.predicted_frames(0.5)
-    return [np.asarray(frames[d], dtype=int) for d in demos.ids]
+    rows = [sorted(result.transitions_for(d, 0.5), key=lambda t: t.frame) for d in demos.ids]
+    preds = [np.array([t.frame for t in r], dtype=int) for r in rows]
+    if any(not np.array_equal(p, np.sort(frames[d])) for p, d in zip(preds, demos.ids)):
+        raise RuntimeError(f"{name}: the transitions and the predicted frames disagree")
+    lo = [np.array([t.t_lo for t in r], dtype=float) for r in rows]
+    hi = [np.array([t.t_hi for t in r], dtype=float) for r in rows]
+    if not all(np.isfinite(x).all() for x in lo + hi):  # a point estimate: no intervals
+        return preds, None
+    return preds, (lo, hi)
 
 
-def score(demos, preds, tol):
+def score(demos, preds, tol, intervals=None):
+    """Boundary F1, frame NMI and counts; with ``intervals`` (lo, hi per demo, one per prediction) also the
+    coverage of the true transitions by the matched predictions' intervals (unmatched ones not covered), the
+    coverage of the matched ones alone, and the mean width (:func:`tscdl_bayes.metrics.interval_scores`)."""
     true = [d.label_boundaries() for d in demos]
-    f1 = metrics.boundary_scores_many(true, preds, tol).f1
+    bs = metrics.boundary_scores_many(true, preds, tol)
     segs = [metrics.segments_from_transitions(p, d.n_frames).astype(str) for p, d in zip(preds, demos)]
     nmi = metrics.frame_nmi([d.labels for d in demos], segs)
-    return {"f1": f1, "nmi": nmi, "n_pred": int(sum(len(p) for p in preds)), "n_true": int(sum(len(t) for t in true))}
+    out = {"f1": bs.f1, "nmi": nmi, "n_pred": int(sum(len(p) for p in preds)),
+           "n_true": int(sum(len(t) for t in true)), "coverage": float("nan"), "coverage_matched": float("nan"),
+           "width": float("nan")}
+    if intervals is not None:
+        iv = metrics.interval_scores(true, preds, intervals[0], intervals[1], tol=tol)
+        n_matched = bs.recall * iv.n_true
+        out.update(coverage=iv.coverage, width=iv.mean_width,
+                   coverage_matched=iv.n_covered / n_matched if n_matched else float("nan"))
+    return out
 
 
 def main(argv=None) -> int:
@@ -124,7 +146,9 @@ def main(argv=None) -> int:
 
     overrides = parse_overrides(args.set)
     rows = []
-    print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'pred/true':>10s} {'s':>7s}")
+    print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'pred/true':>10s} {'s':>7s} {'cov':>5s} "
+          f"{'cov|m':>5s} {'width':>6s}")
+    iv = lambda v, w: f"{v:{w}.2f}" if np.isfinite(v) else f"{'-':>{w}s}"  # noqa: E731
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             task = TASKS[name]
@@ -135,17 +159,18 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 try:
                     if peer is None:
-                        preds = run_preset(method, demos, args.seed, overrides)
+                        preds, intervals = run_preset(method, demos, args.seed, overrides)
                     else:
-                        preds = peer(demos, task)
+                        preds, intervals = peer(demos, task), None
                 except Exception as exc:  # a peer or model failing is a figure too
                     print(f"{name:22s} {method:22s} failed: {type(exc).__name__}: {exc}")
                     continue
-                s = score(demos, preds, task.tol)
+                s = score(demos, preds, task.tol, intervals)
                 s.update(task=name, method=method, seconds=time.perf_counter() - t0)
                 rows.append(s)
                 print(f"{name:22s} {method:22s} {s['f1']:5.2f} {s['nmi']:5.2f} {s['n_pred']:5d}/{s['n_true']:<4d} "
-                      f"{s['seconds']:7.1f}", flush=True)
+                      f"{s['seconds']:7.1f} {iv(s['coverage'], 5)} {iv(s['coverage_matched'], 5)} "
+                      f"{iv(s['width'], 6)}", flush=True)
     # the issue's bar: the best Bayesian preset vs KernelCPD told the count, per task
     print("\nper task: method vs kernelcpd-told-count (F1, NMI; count ratio)")
     for name in names:
