@@ -31,8 +31,8 @@ same draws :meth:`global_draws` exports, for the same seed). theta_s comes from 
   Normal-Wishart posterior of the frames each regime holds, with the same tempering power; Beta(stay_a + tail
   stays, stay_b + changes out); Dir(exit_conc + changes k -> j); Dir(init_conc / K + first regimes)), ``gibbs_burn``
   sweeps discarded, then every ``gibbs_thin``-th kept. It targets the exact posterior over (theta, z) for the chosen
-  K, and passes the same SBC (p = 0.33 and 0.21 on two sets of 200), at about ``gibbs_burn + S gibbs_thin``
-  forward-backward passes over the fitted demos.
+  K, and passes the same SBC (p = 0.13 and 0.23 on two sets of 200, 0.33 over all 400), at about
+  ``gibbs_burn + S gibbs_thin`` forward-backward passes over the fitted demos.
 
 Frame convention: regime z(t) belongs to frame t (frames 0..T-1), so a change between t and t+1 has transition state
 x(t), the last frame before the regime changes (paper Section III-A).
