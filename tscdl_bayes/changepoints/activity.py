@@ -442,7 +442,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         if chain["sweeps"] < need:
             Y = self.stats_
             lengths = np.array([len(y) for y in Y])
-            Bn, T, K, D = len(Y), int(lengths.max()), self.n_regimes_, self.duration_
+            Bn, K, D = len(Y), self.n_regimes_, self.duration_
             X = np.concatenate(Y)
             prior = self._prior(K, X.shape[1])
             if chain["state"] is None:
@@ -453,15 +453,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             bar = tqdm(total=need - chain["sweeps"], desc="Gibbs sweeps", leave=False,
                        disable=(None if self.progress is None else not self.progress))
             while chain["sweeps"] < need:
-                ll = np.zeros((Bn, T, K))
-                for i, y in enumerate(Y):
-                    ll[i, : lengths[i]] = self._loglik(g["mu"], g["lam"], y)
-                with np.errstate(divide="ignore"):
-                    z = hsmm_sample(np.broadcast_to(np.log(g["init"]), (Bn, K)),
-                                    np.broadcast_to(np.log(g["stay"]), (Bn, K)),
-                                    np.broadcast_to(np.log1p(-g["stay"]), (Bn, K)),
-                                    np.broadcast_to(np.log(_with_diagonal(g["exit"], 0.0)), (Bn, K, K)),
-                                    ll, lengths, D, rng)
+                z = hsmm_sample(*self._chain_inputs(Y, [g]), D, rng)
                 R = np.eye(K)[np.concatenate([z[i, : lengths[i]] for i in range(Bn)])]
                 mu, lam = nw_sample(nw_posterior(prior, X, R, self.power_), rng)
                 stays, changes, first = hsmm_counts(z, lengths, K, D)
@@ -510,6 +502,24 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         maha = np.einsum("nki,kij,nkj->nk", diff, lam, diff)
         return self.power_ * (0.5 * logdet[None] - 0.5 * p * np.log(2 * np.pi) - 0.5 * maha)
 
+    def _chain_inputs(self, Y: list[np.ndarray], draws: list[dict]):
+        """The semi-Markov recursion's inputs (:mod:`~tscdl_bayes.inference.hsmm`) for every demo under every draw,
+        batched draw-major (n B, ...): log pi, log a, log (1 - a), log B, the tempered log-likelihoods and the
+        lengths."""
+        lengths = np.array([len(y) for y in Y])
+        n, Bn, T, K = len(draws), len(Y), int(lengths.max()), self.n_regimes_
+        ll = np.zeros((n, Bn, T, K))
+        for j, g in enumerate(draws):
+            for i, y in enumerate(Y):
+                ll[j, i, : lengths[i]] = self._loglik(g["mu"], g["lam"], y)
+        per_demo = lambda key, f: np.stack([f(g[key]) for g in draws])[:, None].repeat(Bn, 1)  # noqa: E731
+        with np.errstate(divide="ignore"):
+            lp = per_demo("init", np.log).reshape(n * Bn, K)
+            la = per_demo("stay", np.log).reshape(n * Bn, K)
+            l1 = per_demo("stay", lambda a: np.log1p(-a)).reshape(n * Bn, K)
+            lB = per_demo("exit", lambda e: np.log(_with_diagonal(e, 0.0))).reshape(n * Bn, K, K)
+        return lp, la, l1, lB, ll.reshape(n * Bn, T, K), np.tile(lengths, n)
+
     def _regime_paths(self, Y: list[np.ndarray], draws: list[dict], sample_rng: np.random.Generator):
         """For the statistics ``Y`` of each demo and joint draws theta_s of the globals: the regime occupancy averaged
         over the draws (B, T, K; the exact smoother per draw) and one path z_s ~ p(z | y, theta_s) per draw (S, B,
@@ -523,21 +533,10 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         for lo in range(0, S, chunk):
             part = draws[lo : lo + chunk]
             n = len(part)
-            ll = np.zeros((n, Bn, T, K))
-            for j, g in enumerate(part):
-                for i, y in enumerate(Y):
-                    ll[j, i, : lengths[i]] = self._loglik(g["mu"], g["lam"], y)
-            with np.errstate(divide="ignore"):
-                lp = np.stack([np.log(g["init"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
-                la = np.stack([np.log(g["stay"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
-                l1 = np.stack([np.log1p(-g["stay"]) for g in part])[:, None].repeat(Bn, 1).reshape(n * Bn, K)
-                lB = np.stack([np.log(_with_diagonal(g["exit"], 0.0)) for g in part])[:, None].repeat(Bn, 1)
-            lB = lB.reshape(n * Bn, K, K)
-            ll = ll.reshape(n * Bn, T, K)
-            lens = np.tile(lengths, n)
-            post = hsmm_smoother(lp, la, l1, lB, ll, lens, D)
+            args = self._chain_inputs(Y, part)
+            post = hsmm_smoother(*args, D)
             occupancy += post.occupancy.reshape(n, Bn, T, K).sum(0)
-            paths[lo : lo + n] = hsmm_sample(lp, la, l1, lB, ll, lens, D, sample_rng).reshape(n, Bn, T)
+            paths[lo : lo + n] = hsmm_sample(*args, D, sample_rng).reshape(n, Bn, T)
         return occupancy / S, paths
 
     def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
