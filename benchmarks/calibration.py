@@ -13,7 +13,10 @@
    q, and more when the posterior is sure (every draw on one frame: mass 1, width 0). A calibrated model covers the
    matched transitions at the rate of that attained mass, not of q: ``c90|m`` (coverage of the matched
    transitions) is printed beside ``att90`` (the mean mass the 90% intervals hold; ``attained0.9`` in
-   ``summary.json``).
+   ``summary.json``). The same test on the nominal scale: ``pit90`` is the coverage of the randomized central 90%
+   interval, the chance that the randomized PIT u = F(t - 1) + V p(t) at the truth t (V ~ U(0, 1)) lies in
+   [0.05, 0.95], averaged over V (``metrics.pit_coverage``; unmatched transitions count 0). A calibrated posterior
+   gives q exactly, sure or not (``coverage_pit*`` in ``summary.json``).
 2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the
    true first transition time among the posterior draws' first transition times (ties broken at random); a rank
    histogram and a chi-square test of uniformity (``SBC``). ``bayes-dpgmm`` is run with window 1 (its prior is a
@@ -66,8 +69,8 @@ def _central(times: np.ndarray, q: float) -> tuple[float, float]:
 
 def score_bayesian(seg, task) -> list[dict]:
     """One record per true transition: matched or not, the matched posterior's intervals, median and F1 inputs."""
-    from tscdl_bayes.metrics import boundary_scores_many
     from tscdl_bayes.metrics import _matching  # the matching every interval score uses
+    from tscdl_bayes.metrics import boundary_scores_many, pit_coverage
 
     res = seg.result_
     stage = seg.stage_
@@ -87,6 +90,8 @@ def score_bayesian(seg, task) -> list[dict]:
                 times = stage.event_draws[idx[match[i]]][1]
                 rec["median"] = float(np.quantile(times, 0.5))
                 rec["frame"] = int(res.transitions[idx[match[i]]].frame)
+                for q in LEVELS:  # the randomized central q interval's chance of holding the truth (module doc)
+                    rec[f"pit{q}"] = pit_coverage(times, T, q)
                 for q in LEVELS:
                     lo, hi = _central(times, q)
                     rec[f"lo{q}"], rec[f"hi{q}"] = lo, hi
@@ -166,6 +171,11 @@ def summarise(records: list[dict], models, conditions, jk_seeds=()) -> dict:
                                                                for row in matched])) if matched else float("nan")
                 mass = [row[f"mass{q}"] for row in matched if f"mass{q}" in row]
                 entry[f"attained{q}"] = float(np.mean(mass)) if mass and len(mass) == len(matched) else float("nan")
+            if matched and all("pit0.9" in row for row in matched):  # randomized PIT coverage (module doc)
+                for q in LEVELS:
+                    pit = [row[f"pit{q}"] for row in matched]
+                    entry[f"coverage_pit{q}"] = float(np.sum(pit) / len(rows))
+                    entry[f"coverage_pit_matched{q}"] = float(np.mean(pit))
             err = [row["median"] - row["truth"] for row in matched]
             entry["median_error"] = float(np.mean(err)) if err else float("nan")
             entry["abs_median_error"] = float(np.mean(np.abs(err))) if err else float("nan")
@@ -691,14 +701,15 @@ def main(argv=None) -> int:
     print(f"calibration: synthetic task, {args.demos} demos, {which} {seeds[0]}..{seeds[-1]} "
           f"({len(seeds)}; tuning seeds {TUNING_SEEDS[0]}..{TUNING_SEEDS[-1]}), tol +-{TOL}")
     head = (f"{'model':<12} {'condition':<14} {'n':>4} " + " ".join(f"cov{int(100 * q):>2}" for q in LEVELS)
-            + f" {'w90':>5} {'bias':>6} {'|err|':>5} {'F1':>5} {'F1 p10':>6} {'c90|m':>6} {'att90':>6}")
+            + f" {'w90':>5} {'bias':>6} {'|err|':>5} {'F1':>5} {'F1 p10':>6} {'c90|m':>6} {'att90':>6} {'pit90':>6}")
     print(head)
     fmt = lambda v, w, p: f"{v:>{w}.{p}f}" if v is not None and np.isfinite(v) else f"{'-':>{w}}"  # noqa: E731
     for (m, cond), e in summary.items():
         print(f"{m:<12} {cond:<14} {e['n_true']:>4} " + " ".join(fmt(e[f'coverage{q}'], 5, 2) for q in LEVELS)
               + f" {fmt(e['width0.9'], 5, 2)} {fmt(e['median_error'], 6, 2)} {fmt(e['abs_median_error'], 5, 2)}"
               + f" {fmt(e.get('f1_mean'), 5, 2)} {fmt(e.get('f1_worst_decile'), 6, 2)}"
-              + f" {fmt(e.get('coverage_matched0.9'), 6, 3)} {fmt(e.get('attained0.9'), 6, 3)}")
+              + f" {fmt(e.get('coverage_matched0.9'), 6, 3)} {fmt(e.get('attained0.9'), 6, 3)}"
+              + f" {fmt(e.get('coverage_pit0.9'), 6, 3)}")
     for m, (counts, p) in sbc.items():
         print(f"SBC {m}: {int(counts.sum())} replicates, rank histogram {counts.tolist()}, chi-square p = {p:.3f}")
     (args.out / "summary.json").write_text(json.dumps(

@@ -259,3 +259,40 @@ def test_boundary_scores_many_pools_counts_within_demos():
     assert boundary_scores_many([[], []], [[], []]) == (1.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="2 demos of true boundaries but 1"):
         boundary_scores_many([[1], [2]], [[1]])
+
+
+# -- randomized PIT coverage --------------------------------------------------------------------------------------
+def test_pit_coverage_of_a_sure_and_right_posterior_is_the_nominal_level():
+    from tscdl_bayes.metrics import pit_coverage
+
+    # every draw on the true frame: the frame interval covers with certainty, the randomized one at exactly q
+    for q in (0.5, 0.8, 0.9, 0.95):
+        assert pit_coverage(np.full(200, 11.0), 11, q) == pytest.approx(q)
+    assert pit_coverage(np.full(200, 11.0), 14, 0.9) == 0.0  # sure and wrong
+    assert pit_coverage(np.arange(10.0), 5, 0.9) == pytest.approx(1.0)  # F(4) = 0.5, F(5) = 0.6: inside the band
+    assert pit_coverage(np.arange(10.0), 0, 0.9) == pytest.approx(0.5)  # u in [0, 0.1], half of it above 0.05
+
+
+def test_pit_coverage_averages_to_q_for_calibrated_discrete_posteriors_where_frame_intervals_over_cover():
+    from tscdl_bayes.metrics import pit_coverage
+
+    rng = np.random.default_rng(0)
+    pit, frame = [], []
+    for _ in range(3000):
+        spread = rng.choice([0.0, 0.3, 1.0, 2.5])  # sure posteriors and wide ones, as on the synthetic task
+        centre = rng.normal(20.0, 1.0)
+        draws = np.round(centre + spread * rng.standard_normal(400))
+        truth = np.round(centre + spread * rng.standard_normal())  # drawn from the same posterior: calibrated
+        pit.append(pit_coverage(draws, truth, 0.9))
+        lo, hi = np.quantile(draws, [0.05, 0.95])
+        frame.append(lo <= truth <= hi)
+    assert np.mean(pit) == pytest.approx(0.9, abs=0.02)
+    assert np.mean(frame) > 0.93  # the grid makes the frame interval conservative
+
+
+@pytest.mark.parametrize("draws, q", [([], 0.9), ([1.0, np.nan], 0.9), ([1.0, 2.0], 1.0), ([1.0], 0.0)])
+def test_pit_coverage_rejects_bad_input(draws, q):
+    from tscdl_bayes.metrics import pit_coverage
+
+    with pytest.raises(ValueError):
+        pit_coverage(draws, 1, q)

@@ -42,6 +42,7 @@ __all__ = [
     "match_boundaries",
     "IntervalScores",
     "interval_scores",
+    "pit_coverage",
     "segments_from_transitions",
 ]
 
@@ -381,6 +382,27 @@ def interval_scores(list_true: Sequence, list_pred: Sequence, list_lo: Sequence,
             n_cov += int(lo[j] <= t[i] <= hi[j])
     coverage = n_cov / n_true if n_true else float("nan")
     return IntervalScores(float(coverage), float(np.mean(widths)) if widths else float("nan"), n_true, n_cov)
+
+
+def pit_coverage(draws, truth: float, q: float) -> float:
+    """Chance that a randomized central ``q`` interval of a discrete posterior contains ``truth``.
+
+    Transition times live on a frame grid, so a central q interval of the draws holds at least q of their mass (all
+    of it when every draw agrees) and covers a calibrated truth more often than q. The randomized PIT
+    u = F(t - 1) + V P(t), V ~ U(0, 1), at the truth t is uniform for a calibrated posterior (Czado, Gneiting and
+    Held 2009, for count data; SBC's random tie-breaking is the same device), so P(u in [(1 - q)/2, (1 + q)/2]),
+    averaged over V (no random number is drawn), averages to q over calibrated truths, sure posteriors included.
+    """
+    x = np.asarray(draws, dtype=float).ravel()
+    if x.size == 0 or not np.all(np.isfinite(x)):
+        raise ValueError("draws must be a non-empty array of finite numbers")
+    if not 0.0 < float(q) < 1.0:
+        raise ValueError(f"q must lie in (0, 1), got {q!r}")
+    below, at = float(np.mean(x < truth)), float(np.mean(x <= truth))
+    lo, hi = (1.0 - q) / 2.0, (1.0 + q) / 2.0
+    if at - below <= 0.0:  # no draw on the truth: u is the point F(t)
+        return float(lo <= at <= hi)
+    return float(max(0.0, min(at, hi) - max(below, lo)) / (at - below))
 
 
 def _scores(tp: int, n_true: int, n_pred: int) -> BoundaryScores:
