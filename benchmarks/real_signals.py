@@ -21,6 +21,7 @@ are chosen on the ``tune`` tasks only; ``--split report`` (the default) runs the
 publishes.
 
     python benchmarks/real_signals.py [--split report|tune|all] [--models activity,bayes-dpgmm] [--tasks a,b]
+        [--threads 1]
 """
 
 from __future__ import annotations
@@ -138,8 +139,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="override a preset value for every model (tuning on --split tune)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch and BLAS threads (default 1: two such processes on two cores do not fight; with "
+                         "the machine's default, two at once made arhmm 10x slower)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
+    from tscdl_bayes.cli.common import set_threads
+
+    _limits = set_threads(args.threads)  # noqa: F841
     names = args.tasks.split(",") if args.tasks else [n for n, t in TASKS.items() if args.split in ("all", t.split)]
     models = [m for m in args.models.split(",") if m]
     from tscdl_bayes.cli.common import parse_overrides
