@@ -576,24 +576,26 @@ def plot(summary, models, sbc: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = 1 + len(sbc)
+    pit = any(f"coverage_pit{LEVELS[0]}" in summary.get((m, "pooled"), {}) for m in models)
+    curves = [("coverage", "frame intervals")] + ([("coverage_pit", "randomized intervals (PIT)")] if pit else [])
+    n = len(curves) + len(sbc)
     cols = min(4, n)
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.8 * rows), squeeze=False)
     axes = axes.ravel()
     for ax in axes[n:]:
         ax.set_visible(False)
-    ax = axes[0]
-    ax.plot([0.4, 1], [0.4, 1], color="grey", lw=0.8, ls="--", label="nominal")
-    for (m, style) in zip(models, ("o-", "s--", "^:", "d-.", "v-", "x--", "P-", "*:")):
-        e = summary.get((m, "pooled"))
-        if e:
-            ax.plot(LEVELS, [e[f"coverage{q}"] for q in LEVELS], style, label=m, alpha=0.85)
-    ax.set_xlabel("nominal coverage")
-    ax.set_ylabel("empirical coverage (held-out seeds)")
-    ax.set_title("transition-time intervals, 4 conditions pooled", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, 0.86))
-    for ax, (m, (counts, p)) in zip(axes[1:], sbc.items()):
+    for ax, (key, what) in zip(axes, curves):
+        ax.plot([0.4, 1], [0.4, 1], color="grey", lw=0.8, ls="--", label="nominal")
+        for (m, style) in zip(models, ("o-", "s--", "^:", "d-.", "v-", "x--", "P-", "*:")):
+            e = summary.get((m, "pooled"))
+            if e and f"{key}{LEVELS[0]}" in e:
+                ax.plot(LEVELS, [e[f"{key}{q}"] for q in LEVELS], style, label=m, alpha=0.85)
+        ax.set_xlabel("nominal coverage")
+        ax.set_ylabel("empirical coverage (held-out seeds)")
+        ax.set_title(f"transition times, {what}, 4 conditions pooled", fontsize=8)
+        ax.legend(fontsize=7, loc="center right" if key == "coverage" else "lower right")
+    for ax, (m, (counts, p)) in zip(axes[len(curves):], sbc.items()):
         ax.bar(np.arange(len(counts)), counts, color="tab:blue")
         ax.axhline(np.mean(counts), color="grey", ls="--", lw=0.8)
         ax.set_title(f"SBC {m}: first transition, p = {p:.3f}", fontsize=9)
