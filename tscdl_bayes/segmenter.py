@@ -528,7 +528,7 @@ class ARHMMTSC(Segmenter):
         super().__init__(
             changepoints=changepoints if changepoints is not None else ARHMM(
                 n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
-                restarts=3, init_start="mixed"),
+                restarts=6, init_start="mixed"),
             clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
             n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
