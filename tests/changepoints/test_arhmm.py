@@ -461,3 +461,47 @@ def test_the_pause_regime_is_pinned_and_cheap_to_enter():
     old = ARHMM(n_regimes=3)
     del old.__dict__["rest"]  # a fit.pkl written before the option existed
     assert pickle.loads(pickle.dumps(old)).rest == 0.0
+
+
+# -- learned stickiness and Student-t steps (issue 9's "learned stickiness and Student-t emissions") ---------------
+def test_learned_kappa_has_a_posterior_that_the_data_move_and_the_export_holds(rotational):
+    """kappa ~ LogNormal(log 5, 1): with 3 switches in ~100 steps per demo the rows are far stickier than a median of 5
+    says, and the posterior over kappa moves up; its draws are exported as ``kappa``."""
+    _, space, _ = rotational
+    model = ARHMM(random_state=0, kappa=5.0, kappa_spread=1.0, **FAST).fit(space)
+    g = model.global_draws(n_draws=100, seed=0)
+    kappa, dims = g["kappa"]
+    assert kappa.shape == (100,) and dims == () and np.all(kappa > 0)
+    assert np.median(kappa) > 10.0, np.median(kappa)  # the prior's median is 5
+    assert "kappa" not in ARHMM(random_state=0, **FAST).fit(space).global_draws(n_draws=5)
+    again = ARHMM(random_state=0, kappa=5.0, kappa_spread=1.0, **FAST).fit(space).global_draws(n_draws=100, seed=0)
+    np.testing.assert_array_equal(again["kappa"][0], kappa)  # same seed, same result
+
+
+def test_student_t_steps_match_the_t_density_and_are_refused_where_they_cannot_apply(tiny_space):
+    from scipy.stats import t as student_t
+
+    from tscdl_bayes.changepoints.arhmm import slds_emission
+    from tscdl_bayes.changepoints.slds import SLDS
+    from tscdl_bayes.errors import OptionError
+
+    rng = np.random.default_rng(0)
+    x_prev = torch.as_tensor(rng.normal(size=(1, 5, 2)))
+    x_next = torch.as_tensor(rng.normal(size=(1, 5, 2)))
+    A = torch.eye(2, dtype=torch.float64).expand(3, 2, 2) * 0.9
+    b = torch.as_tensor(rng.normal(size=(3, 2)))
+    sd = torch.full((3, 2), 0.7, dtype=torch.float64)
+    got = slds_emission(x_prev, A, b, sd, floor=0.0, df=4.0).log_prob(x_next.unsqueeze(-2)).numpy()
+    loc = np.einsum("kij,ntj->ntki", A.numpy(), x_prev.numpy()) + b.numpy()
+    want = student_t.logpdf(x_next.numpy()[:, :, None, :], 4.0, loc=loc, scale=0.7).sum(-1)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+    with pytest.raises(ValueError, match="diagonal"):
+        slds_emission(x_prev, A, b, sd, W=torch.zeros(3, 2, 1, dtype=torch.float64), df=4.0)
+    _, space = tiny_space
+    with pytest.raises(OptionError, match="emission_df"):
+        ARHMM(noise="lowrank", emission_df=4.0, **FAST).fit(space)
+    for key in ("emission_df", "kappa_spread"):  # the latent-state filters need Gaussian steps and a fixed kappa
+        model = SLDS(**FAST)
+        setattr(model, key, 1.0)
+        with pytest.raises(OptionError, match=key):
+            model.fit(space)

@@ -25,13 +25,15 @@ def first_step_logits(pi0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
     return torch.logsumexp(_safe_log(pi0).unsqueeze(-1) + _safe_log(P), dim=-2)
 
 
-def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3) -> dist.TorchDistribution:
+def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3, df: float = 0.0) -> dist.TorchDistribution:
     """The per-step, per-regime law of x(t+1) given x(t).
 
     x_prev : (D, T, d) states x(t); A : (..., K, d, d); b, sd : (..., K, d); W : (..., K, d, r) or None.
     Returns a distribution of batch shape (..., D, T, K) and event shape (d,): N(A_k x(t) + b_k, Q_k),
     Q_k = diag(sd_k^2 + floor^2) (+ W_k W_k'). Its ``log_prob(x_next.unsqueeze(-2))`` is the (..., D, T, K) table
-    of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume.
+    of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume. With ``df`` > 0 each
+    coordinate's noise is Student-t with ``df`` degrees of freedom and scale sqrt(Q_k) instead (diagonal Q only):
+    one outlying step then costs log-polynomially, not quadratically, so it need not open a regime of its own.
     """
     D, T, d = x_prev.shape
     lead = A.shape[:-3]
@@ -40,6 +42,10 @@ def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3) -
     var = sd**2 + floor**2
     pad = (1, 1)  # broadcast the regime parameters over (D, T)
     var = var.reshape(lead + pad + var.shape[-2:])
+    if df > 0:
+        if W is not None:
+            raise ValueError("Student-t emissions (df > 0) need a diagonal noise (W = None)")
+        return dist.StudentT(torch.as_tensor(float(df), dtype=loc.dtype), loc, var.sqrt()).to_event(1)
     if W is None:
         return dist.Normal(loc, var.sqrt()).to_event(1)
     W = W.reshape(lead + pad + W.shape[-3:])

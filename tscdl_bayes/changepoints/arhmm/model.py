@@ -112,6 +112,11 @@ class ARHMM(ChangepointModel):
     gamma : GEM concentration of the regime weights beta (smaller: fewer regimes)
     alpha : concentration of the transition rows around beta
     kappa : self-transition bonus of the sticky prior (pseudo-counts on P_kk)
+    kappa_spread : 0 (default): kappa fixed. s > 0: kappa is learned, kappa ~ LogNormal(log kappa, s) with a
+        log-normal factor in the guide (a posterior over the stickiness, Fox et al.'s sticky HDP-HMM; exported as
+        ``kappa``); AR-HMM only
+    emission_df : 0 (default): Gaussian step noise. nu > 0: Student-t noise with nu degrees of freedom per
+        coordinate (diagonal noise only; AR-HMM only), so that single outlying steps do not open regimes
     substates : M, the sub-states of every regime (``arhmm/substates.py``): each regime is a small AR-HMM of its own
         (M dynamics, an M x M transition matrix, an entry law), regimes switch rarely (the sticky prior above), and
         the K·M pairs form one chain, still summed out exactly; transitions are regime switches only. 1 (default):
@@ -155,13 +160,15 @@ class ARHMM(ChangepointModel):
     init_regime_dwell = 30.0
     init_start = "kmeans"  # (likewise for the start, stop 17)
     rest = 0.0  # (and for the pause regime, stop 18 for the SLDS, stop 19 here)
+    kappa_spread = 0.0  # (and for the learned stickiness and the Student-t steps, stop 21)
+    emission_df = 0.0
     #: with the pause regime, the start gives it the steps it explains at least as well as their own motion regime
     #: does (``arhmm.init.relabel_with_rest``); the SLDS keeps its stop-18 start, the pause unused at first
     _rest_takes_stops = True
 
     param_specs = {
         "substates": Int(lo=1), "sub_alpha": Float(gt=0), "sub_kappa": Float(ge=0), "init_regime_dwell": Float(gt=1),
-        "rest": Float(ge=0),
+        "rest": Float(ge=0), "kappa_spread": Float(ge=0), "emission_df": Float(ge=0),
         "n_regimes": Int(lo=2), "noise": Choice("diag", "lowrank"), "noise_rank": Int(lo=1), "gamma": Float(gt=0),
         "alpha": Float(gt=0), "kappa": Float(ge=0), "a_scale": Float(gt=0), "b_scale": Float(gt=0),
         "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
@@ -182,6 +189,8 @@ class ARHMM(ChangepointModel):
         gamma: float = 2.0,
         alpha: float = 5.0,
         kappa: float = 50.0,
+        kappa_spread: float = 0.0,
+        emission_df: float = 0.0,
         substates: int = 1,
         sub_alpha: float = 1.0,
         sub_kappa: float = 0.0,
@@ -217,6 +226,8 @@ class ARHMM(ChangepointModel):
         self.gamma = gamma
         self.alpha = alpha
         self.kappa = kappa
+        self.kappa_spread = kappa_spread
+        self.emission_df = emission_df
         self.substates = substates
         self.sub_alpha = sub_alpha
         self.sub_kappa = sub_kappa
@@ -274,18 +285,35 @@ class ARHMM(ChangepointModel):
             W = pyro.sample("W", dist.Normal(torch.zeros(d, r, dtype=dt), self.factor_scale).to_event(2))
         return A, b, sd, W
 
-    def _stickiness(self, K: int) -> np.ndarray:
+    def _stickiness(self, K: int, kappa=None):
         """The pseudo-counts the transition rows get beyond alpha beta: kappa on the diagonal (the sticky prior).
 
         With ``rest`` = c > 0 every other row also gets c on the last regime (a pause can follow any motion) and the
         pause's row gets c instead of kappa on its own stay: no stickiness, so one-frame stops are cheap, but not the
         near-zero pseudo-count of the last stick either, which would forbid a long hold (how long pauses last comes
-        from the data)."""
-        out = self.kappa * np.eye(K)
+        from the data). ``kappa``: a sampled stickiness (a torch scalar, ``kappa_spread`` > 0) in place of the
+        option's value; then a (K, K) tensor."""
+        eye, extra = np.eye(K), np.zeros((K, K))
         if self._has_rest:
-            out[:-1, -1] += self.rest
-            out[-1, -1] = self.rest
-        return out
+            eye[-1, -1] = 0.0
+            extra[:-1, -1] = self.rest
+            extra[-1, -1] = self.rest
+        if torch.is_tensor(kappa):
+            return kappa[..., None, None] * torch.as_tensor(eye, dtype=kappa.dtype) + torch.as_tensor(extra, dtype=kappa.dtype)
+        return (self.kappa if kappa is None else float(kappa)) * eye + extra
+
+    @property
+    def _learns_kappa(self) -> bool:
+        return self.kappa_spread > 0
+
+    def _kappa(self, dt) -> torch.Tensor:
+        """The stickiness in the model: the option's kappa, or a draw of kappa ~ LogNormal(log kappa, kappa_spread)."""
+        if not self._learns_kappa:
+            return torch.tensor(float(self.kappa), dtype=dt)
+        if not self.kappa > 0:
+            raise OptionError("kappa", self.kappa, "> 0 with kappa_spread > 0 (the prior median)", type(self).__name__)
+        loc = torch.tensor(math.log(self.kappa), dtype=dt)
+        return pyro.sample("kappa", dist.LogNormal(loc, torch.tensor(float(self.kappa_spread), dtype=dt)))
 
     # -- the pause regime -------------------------------------------------------------------------------------------
     @property
@@ -333,8 +361,9 @@ class ARHMM(ChangepointModel):
             v = pyro.sample("v", dist.Beta(torch.ones((), dtype=dt), torch.tensor(float(self.gamma), dtype=dt)))
         base = (self.alpha * stick_breaking(v)).clamp_min(1e-4)
         pi0 = pyro.sample("pi0", dist.Dirichlet(base))
+        sticky = self._stickiness(K, self._kappa(dt))
         with pyro.plate("regimes", K):
-            P = pyro.sample("P", dist.Dirichlet(base + torch.as_tensor(self._stickiness(K), dtype=dt)))
+            P = pyro.sample("P", dist.Dirichlet(base + sticky))
             if M == 1:
                 A, b, sd, W = self._dynamics(d, r, dt)
                 A, b = self._pin_rest(A, b)
@@ -346,7 +375,7 @@ class ARHMM(ChangepointModel):
             with pyro.plate("substates", K * M):
                 A, b, sd, W = self._dynamics(d, r, dt)
             pi0, P = self._chain({"pi0": pi0, "P": P, "R": R, "e": e})
-        obs = slds_emission(x_prev, A, b, sd, W, self.noise_floor).mask(mask.unsqueeze(-1))
+        obs = slds_emission(x_prev, A, b, sd, W, self.noise_floor, self.emission_df).mask(mask.unsqueeze(-1))
         with pyro.plate("demos", D):
             pyro.sample("x", dist.DiscreteHMM(_safe_log(pi0), _safe_log(P), obs), obs=x_next)
 
@@ -360,6 +389,8 @@ class ARHMM(ChangepointModel):
             sites[3:3] = [("R", "dirichlet", ("R_conc",)), ("e", "dirichlet", ("e_conc",))]
         if self._rank:
             sites.append(("W", "normal", ("W_loc", "W_scale")))
+        if self._learns_kappa:
+            sites.append(("kappa", "lognormal", ("kappa_loc", "kappa_scale")))
         return sites
 
     def _optional_sites(self) -> tuple[str, ...]:
@@ -371,6 +402,8 @@ class ARHMM(ChangepointModel):
         with pyro.plate("sticks", K - 1):
             pyro.sample("v", dist.Beta(pyro.param("v_c1"), pyro.param("v_c0")))
         pyro.sample("pi0", dist.Dirichlet(pyro.param("pi0_conc")))
+        if self._learns_kappa:
+            pyro.sample("kappa", dist.LogNormal(pyro.param("kappa_loc"), pyro.param("kappa_scale")))
         M = self._M
         with pyro.plate("regimes", K):
             pyro.sample("P", dist.Dirichlet(pyro.param("P_conc")))
@@ -524,9 +557,13 @@ class ARHMM(ChangepointModel):
         if self._rank:
             out["W_loc"] = init.W
             out["W_scale"] = np.full(init.W.shape, self.factor_scale) * np.where(used[:, None, None], 0.1, 1.0)
+        if self._learns_kappa:  # the prior's median and spread (P_conc above starts at the prior's kappa too)
+            out["kappa_loc"] = np.array(math.log(self.kappa))
+            out["kappa_scale"] = np.array(float(self.kappa_spread))
         return out
 
-    _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "R_conc", "e_conc", "A_scale", "b_scale", "sd_scale", "W_scale")
+    _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "R_conc", "e_conc", "A_scale", "b_scale", "sd_scale", "W_scale",
+                 "kappa_scale")
 
     # -- fitting ----------------------------------------------------------------------------------------------------
     def _torch_dtype(self):
@@ -537,6 +574,9 @@ class ARHMM(ChangepointModel):
     def fit(self, space: StateSpace) -> "ARHMM":
         if self.n_regimes < 2:
             raise OptionError("n_regimes", self.n_regimes, "an integer >= 2", type(self).__name__)
+        if self.emission_df > 0 and self._rank:
+            raise OptionError("emission_df", self.emission_df, '0 with noise = "lowrank" (Student-t steps are '
+                              "diagonal)", type(self).__name__)
         start = time.perf_counter()
         self.dim_ = space.dim
         self.params_, self.samples_ = None, None
@@ -675,6 +715,8 @@ class ARHMM(ChangepointModel):
         }
         if g.get("W") is not None:
             out["noise_factor"] = (g["W"].numpy(), ("regime", "state", "rank"))
+        if g.get("kappa") is not None:
+            out["kappa"] = (g["kappa"].numpy(), ())
         M = self._M
         if M > 1:  # the dynamics belong to the K·M sub-states; the per-regime summaries stay per regime
             for name in ("A", "b", "noise_sd", "noise_factor"):
@@ -688,7 +730,7 @@ class ARHMM(ChangepointModel):
 
     # -- the posterior over regime paths ----------------------------------------------------------------------------
     def _loglik(self, g: dict, steps: Steps) -> torch.Tensor:
-        obs = slds_emission(steps.x_prev, g["A"], g["b"], g["sd"], g.get("W"), self.noise_floor)
+        obs = slds_emission(steps.x_prev, g["A"], g["b"], g["sd"], g.get("W"), self.noise_floor, self.emission_df)
         return obs.log_prob(steps.x_next.unsqueeze(-2))  # (S, D, Tm, K)
 
     def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:

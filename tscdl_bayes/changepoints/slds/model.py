@@ -264,6 +264,9 @@ class SLDS(ARHMM):
     def fit(self, space: StateSpace) -> "SLDS":
         if self.filter not in _FILTERS:
             raise OptionError("filter", self.filter, f"one of {', '.join(_FILTERS)}", type(self).__name__)
+        for name in ("kappa_spread", "emission_df"):  # the Kalman filters need Gaussian steps and a fixed prior here
+            if getattr(self, name) > 0:
+                raise OptionError(name, getattr(self, name), "0 for the slds (an arhmm option)", type(self).__name__)
         try:
             return super().fit(space)
         finally:
