@@ -25,7 +25,8 @@ def first_step_logits(pi0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
     return torch.logsumexp(_safe_log(pi0).unsqueeze(-1) + _safe_log(P), dim=-2)
 
 
-def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3, df: float = 0.0) -> dist.TorchDistribution:
+def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3,
+                  df: float = 0.0) -> dist.TorchDistribution:
     """The per-step, per-regime law of x(t+1) given x(t).
 
     x_prev : (D, T, d) states x(t); A : (..., K, d, d); b, sd : (..., K, d); W : (..., K, d, r) or None.
@@ -33,7 +34,8 @@ def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3, d
     Q_k = diag(sd_k^2 + floor^2) (+ W_k W_k'). Its ``log_prob(x_next.unsqueeze(-2))`` is the (..., D, T, K) table
     of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume. With ``df`` > 0 each
     coordinate's noise is Student-t with ``df`` degrees of freedom and scale sqrt(Q_k) instead (diagonal Q only):
-    one outlying step then costs log-polynomially, not quadratically, so it need not open a regime of its own.
+    an outlying step costs log-polynomially, not quadratically (README: it did not stop the AR-HMM from giving an
+    isolated spike a short regime of its own, since a spike corrupts two consecutive steps).
     """
     D, T, d = x_prev.shape
     lead = A.shape[:-3]

@@ -116,7 +116,8 @@ class ARHMM(ChangepointModel):
         log-normal factor in the guide (a posterior over the stickiness, Fox et al.'s sticky HDP-HMM; exported as
         ``kappa``); AR-HMM only
     emission_df : 0 (default): Gaussian step noise. nu > 0: Student-t noise with nu degrees of freedom per
-        coordinate (diagonal noise only; AR-HMM only), so that single outlying steps do not open regimes
+        coordinate (diagonal noise only; AR-HMM only), heavier-tailed steps. Neither option reduced the
+        over-segmentation of real recordings (README, "Real recorded signals")
     substates : M, the sub-states of every regime (``arhmm/substates.py``): each regime is a small AR-HMM of its own
         (M dynamics, an M x M transition matrix, an entry law), regimes switch rarely (the sticky prior above), and
         the K·M pairs form one chain, still summed out exactly; transitions are regime switches only. 1 (default):
@@ -299,7 +300,8 @@ class ARHMM(ChangepointModel):
             extra[:-1, -1] = self.rest
             extra[-1, -1] = self.rest
         if torch.is_tensor(kappa):
-            return kappa[..., None, None] * torch.as_tensor(eye, dtype=kappa.dtype) + torch.as_tensor(extra, dtype=kappa.dtype)
+            dt = kappa.dtype
+            return kappa[..., None, None] * torch.as_tensor(eye, dtype=dt) + torch.as_tensor(extra, dtype=dt)
         return (self.kappa if kappa is None else float(kappa)) * eye + extra
 
     @property
