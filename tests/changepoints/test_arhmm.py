@@ -465,15 +465,15 @@ def test_the_pause_regime_is_pinned_and_cheap_to_enter():
 
 # -- learned stickiness and Student-t steps (issue 9's "learned stickiness and Student-t emissions") ---------------
 def test_learned_kappa_has_a_posterior_that_the_data_move_and_the_export_holds(rotational):
-    """kappa ~ LogNormal(log 5, 1): with 3 switches in ~100 steps per demo the rows are far stickier than a median of 5
-    says, and the posterior over kappa moves up; its draws are exported as ``kappa``."""
-    _, space, _ = rotational
+    """kappa ~ LogNormal(log 5, 1): with 3 switches in 130-170 steps per demo the rows are far stickier than a median
+    of 5 says, and the posterior over kappa moves up; its draws are exported as ``kappa``."""
+    _, space, fixed = rotational
     model = ARHMM(random_state=0, kappa=5.0, kappa_spread=1.0, **FAST).fit(space)
     g = model.global_draws(n_draws=100, seed=0)
     kappa, dims = g["kappa"]
     assert kappa.shape == (100,) and dims == () and np.all(kappa > 0)
     assert np.median(kappa) > 10.0, np.median(kappa)  # the prior's median is 5
-    assert "kappa" not in ARHMM(random_state=0, **FAST).fit(space).global_draws(n_draws=5)
+    assert "kappa" not in fixed.global_draws(n_draws=5)  # the fixture's fit: kappa fixed, nothing to export
     again = ARHMM(random_state=0, kappa=5.0, kappa_spread=1.0, **FAST).fit(space).global_draws(n_draws=100, seed=0)
     np.testing.assert_array_equal(again["kappa"][0], kappa)  # same seed, same result
 
