@@ -171,7 +171,7 @@ def summarise(records: list[dict], models, conditions, jk_seeds=()) -> dict:
                                                                for row in matched])) if matched else float("nan")
                 mass = [row[f"mass{q}"] for row in matched if f"mass{q}" in row]
                 entry[f"attained{q}"] = float(np.mean(mass)) if mass and len(mass) == len(matched) else float("nan")
-            if matched and all("pit0.9" in row for row in matched):  # randomized PIT coverage (module doc)
+            if matched and all(f"pit{LEVELS[-1]}" in row for row in matched):  # randomized PIT (module doc)
                 for q in LEVELS:
                     pit = [row[f"pit{q}"] for row in matched]
                     entry[f"coverage_pit{q}"] = float(np.sum(pit) / len(rows))
