@@ -89,3 +89,17 @@ def test_nuts_fits_get_arviz_rhat_and_ess_and_a_warning_when_not_mixed(tmp_path)
         assert [r["variable"] for r in rows] == ["spectral_radius[0]", "spectral_radius[1]"]
         assert all(r["ess_bulk"] > 0 for r in rows)
         assert any("NUTS has not mixed" in w for w in info["warnings"]) is bad
+
+
+def test_the_models_domain_warning_and_over_segmentation_reach_the_read_first_box():
+    short = "demos of median length 45 frames hold fewer than four minimum durations (24 frames): use slds or arhmm"
+    res = _result(diagnostics={"changepoints": {"warning": short}})
+    assert short in run_warnings(res)
+    counts = {"a": {"mean": 12.0, "lo": 11, "hi": 13}, "b": {"mean": 10.0, "lo": 9, "hi": 11}}
+    cl = [TransitionCluster("K1", None, True, 1.0, 1.0, 1.0, 1.0, 2.0)]
+    over = run_warnings(_result(clusters=cl, diagnostics={"transitions": {"transition_counts": counts}}))
+    assert any("11.0 transitions per demo but only 1 surviving" in w for w in over)
+    few = {"a": {"mean": 2.0, "lo": 2, "hi": 2}, "b": {"mean": 3.0, "lo": 3, "hi": 3}}
+    assert not any("over-segmentation" in w for w in run_warnings(
+        _result(clusters=cl, diagnostics={"transitions": {"transition_counts": few}})))
+    assert not any("minimum durations" in w for w in run_warnings(_result(clusters=cl)))

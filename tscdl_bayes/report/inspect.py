@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.transitions.stage import over_segmentation_warning
 
 __all__ = ["inspect_result", "regime_table", "cluster_table", "fit_diagnostics", "run_warnings", "elbo_figure"]
 
@@ -160,6 +161,12 @@ def run_warnings(result: SegmentationResult, diag: dict[str, Any] | None = None,
                    "features): the Z part of the state carries little meaning.")
     if not result.surviving_clusters():
         out.append("No transition-state cluster survived pruning: lower rho or check the data.")
+    if cp.get("warning"):  # the model's own domain warning (e.g. demos shorter than the activity models' segments)
+        out.append(str(cp["warning"]))
+    counts = (result.diagnostics.get("transitions") or {}).get("transition_counts") or {}
+    over = over_segmentation_warning(counts, len(result.surviving_clusters()))
+    if over:
+        out.append(over + ".")
     return out
 
 
