@@ -9,6 +9,7 @@ log-likelihood is evaluated for all rows and components at once, and a fit start
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -251,6 +252,7 @@ def initial_sticks(masses: np.ndarray, empty_share: float = 1e-3) -> torch.Tenso
 def kmeans_labels(X: np.ndarray, k: int, seed: int, max_rows: int = 5000, weight=None) -> np.ndarray:
     """k-means++ labels of the rows (fitted on at most ``max_rows`` of them, then every row assigned)."""
     from sklearn.cluster import KMeans
+    from sklearn.exceptions import ConvergenceWarning
 
     N = len(X)
     k = int(max(1, min(k, N)))
@@ -260,7 +262,10 @@ def kmeans_labels(X: np.ndarray, k: int, seed: int, max_rows: int = 5000, weight
     sub = rng.choice(N, size=max_rows, replace=False) if N > max_rows else np.arange(N)
     sw = None if weight is None else np.asarray(weight)[sub]
     km = KMeans(n_clusters=k, init="k-means++", n_init=1, random_state=int(seed) % (2**31))
-    km.fit(X[sub], sample_weight=sw)
+    with warnings.catch_warnings():
+        # fewer distinct rows than k (identical demos, a still robot): the clustering is exact, some centres repeat
+        warnings.filterwarnings("ignore", message="Number of distinct clusters", category=ConvergenceWarning)
+        km.fit(X[sub], sample_weight=sw)
     return km.predict(X).astype(int)
 
 
