@@ -206,8 +206,17 @@ def test_options_run(space):
 
 
 def test_convergence_warning_when_the_step_limit_is_hit(space):
-    with pytest.warns(ConvergenceWarning):
-        BayesDPGMM(truncation=4, num_steps=5, min_steps=100, restarts=1).fit(space)
+    with pytest.warns(ConvergenceWarning, match="step count is a budget"):
+        m = BayesDPGMM(truncation=4, num_steps=5, min_steps=100, restarts=1).fit(space)
+    # the reader of report.html gets the model's own reading of it, not the generic "raise num_steps"
+    from tscdl_bayes.report.inspect import run_warnings
+    from tscdl_bayes.result import SegmentationResult
+
+    assert m.diagnostics_["converged"] is False and "budget" in m.diagnostics_["convergence_note"]
+    res = SegmentationResult(model="bayes-dpgmm", settings={}, seed=0, demo_ids=["a"], n_frames=[3], transitions=[],
+                             clusters=[], p_transition={}, regimes={"a": np.zeros(3, int)}, n_draws=1,
+                             diagnostics={"changepoints": m.diagnostics_})
+    assert any("did not converge: for bayes-dpgmm the step count is a budget" in w for w in run_warnings(res))
 
 
 def test_constant_and_huge_columns_stay_finite():

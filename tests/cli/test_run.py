@@ -380,3 +380,14 @@ def test_activity_on_the_short_synthetic_demos_warns_once(tmp_path, capsys):
     assert "warning: ContextSegments: a segment lasts at least" in io.out and "pick --model slds or arhmm" in io.out
     summary = json.loads((out / "summary.json").read_text())
     assert "holds at most 2 segments" in summary["diagnostics"]["changepoints"]["warning"]
+
+
+def test_a_repeated_warning_is_printed_once(capsys):
+    from tscdl_bayes.cli import _one_line_warnings
+
+    show = _one_line_warnings("run")
+    for _ in range(3):
+        show(UserWarning("fold fit: the ELBO did not settle\n  within 400 steps"), UserWarning, "f.py", 1)
+    show(UserWarning("another"), UserWarning, "f.py", 2)
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["tscdl run: warning: fold fit: the ELBO did not settle within 400 steps", "tscdl run: warning: another"]

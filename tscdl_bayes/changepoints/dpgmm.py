@@ -160,6 +160,13 @@ def _fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k
     return fit
 
 
+#: What a fit that stopped at ``num_steps`` means for this model (measured: README, "Measured figures"). On the
+#: synthetic task's tuning seeds a fit run to 1000 steps reaches a higher ELBO than the preset's 400 and segments
+#: sensor-noise data worse (F1 0.98 -> 0.79, worst decile 0.96 -> 0.31): the step count is part of the estimator.
+_BUDGET_NOTE = ("for bayes-dpgmm the step count is a budget, not a settled fit: longer fits reach a higher ELBO but "
+                "segment noisy data worse (README, Measured figures); raise num_steps to check a fit, not by default")
+
+
 class BayesDPGMM(ChangepointModel):
     """Pyro DP Gaussian mixture over stacked windows (Algorithm 1, steps 4-8; see the module docstring).
 
@@ -318,7 +325,7 @@ class BayesDPGMM(ChangepointModel):
         k0 = self.init_components or int(np.clip(round(dp_expected_clusters(self.alpha, N)), 2, K))
         sk_labels = self._sklearn_labels(Xs) if self.init == "sklearn" else None
         best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="bayes-dpgmm",
-                             hint="raise num_steps or lr", args=(self, Xs, K, k0, sk_labels, sub, tau, alpha_prior))
+                             hint=_BUDGET_NOTE, args=(self, Xs, K, k0, sk_labels, sub, tau, alpha_prior))
         guides: dict[int, GuidePosterior] = {f.seed: f.state for f in fits}
         Xt = torch.as_tensor(Xs, dtype=DTYPE)
         self.guide_ = guides[best.seed]
@@ -343,6 +350,8 @@ class BayesDPGMM(ChangepointModel):
             "tempering": tau,
             "subsample_size": sub,
         }
+        if not self.converged_:
+            self.diagnostics_["convergence_note"] = _BUDGET_NOTE
         if len(fits) > 1:  # agreement between restarts: ARI of their MAP assignments (shown by report/inspect.py)
             from sklearn.metrics import adjusted_rand_score
 

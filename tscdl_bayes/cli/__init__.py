@@ -59,8 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _one_line_warnings(command: str):
     """Show warnings as ``tscdl CMD: warning: ...`` lines (no source lines), once each."""
 
+    shown: set[str] = set()
+
     def show(message, category, filename, lineno, file=None, line=None):
         text = " ".join(str(message).split())
+        if text in shown:  # e.g. the same note from every jackknife fold of identical demos
+            return
+        shown.add(text)
         print(f"tscdl {command}: warning: {text}", file=file or sys.stderr)
 
     return show

@@ -132,8 +132,9 @@ def run_warnings(result: SegmentationResult, diag: dict[str, Any] | None = None,
     out = []
     cp = result.diagnostics.get("changepoints", {}) or {}
     if diag.get("converged") is False or cp.get("converged") is False:
-        out.append("The change-point fit did not converge: its transitions may move with more steps "
-                   "(raise num_steps, or see summary.json diagnostics).")
+        note = cp.get("convergence_note")  # the model's own reading of a fit stopped by its step count
+        out.append("The change-point fit did not converge: " + (f"{note}." if note else
+                   "its transitions may move with more steps (raise num_steps, or see summary.json diagnostics)."))
     ari = diag.get("restart_ari")
     if ari:
         a = np.asarray(ari, dtype=float)
