@@ -391,3 +391,22 @@ def test_a_repeated_warning_is_printed_once(capsys):
     show(UserWarning("another"), UserWarning, "f.py", 2)
     err = capsys.readouterr().err.splitlines()
     assert err == ["tscdl run: warning: fold fit: the ELBO did not settle within 400 steps", "tscdl run: warning: another"]
+
+
+def test_warnings_that_differ_only_in_their_figures_are_counted_not_repeated(capsys):
+    from tscdl_bayes.cli import _one_line_warnings
+
+    show = _one_line_warnings("run")
+    for elbo in (-812.5, -790.25, -801.0, -812.5):  # every jackknife fold, each with its own ELBO
+        show(UserWarning(f"fold: did not converge in 400 steps (final ELBO {elbo})"), UserWarning, "f.py", 1)
+    show(UserWarning("demo03 has 5 frames"), UserWarning, "f.py", 2)
+    show(UserWarning("demo07 has 5 frames"), UserWarning, "f.py", 2)  # names keep their digits: both shown
+    show.summary()
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "tscdl run: warning: fold: did not converge in 400 steps (final ELBO -812.5)",
+        "tscdl run: warning: demo03 has 5 frames",
+        "tscdl run: warning: demo07 has 5 frames",
+        'tscdl run: warning: 2 more like "fold: did not converge in 400 steps (final ELBO -812.5)" (with other '
+        'figures)',
+    ]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from tscdl_bayes.errors import EXIT_INPUT, InputError
@@ -56,19 +57,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line_warnings(command: str):
-    """Show warnings as ``tscdl CMD: warning: ...`` lines (no source lines), once each."""
+_NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
-    shown: set[str] = set()
 
-    def show(message, category, filename, lineno, file=None, line=None):
+class _one_line_warnings:
+    """Show warnings as ``tscdl CMD: warning: ...`` lines (no source lines), once each.
+
+    Warnings that differ only in their numbers (the same note from every jackknife fold or restart, each with its
+    own ELBO) are shown once; :meth:`summary` then prints how many more there were.
+    """
+
+    def __init__(self, command: str):
+        self.command = command
+        self.more: dict[str, list] = {}  # the text with its numbers blanked -> [first text, copies not shown]
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None):
         text = " ".join(str(message).split())
-        if text in shown:  # e.g. the same note from every jackknife fold of identical demos
+        key = _NUMBER.sub("#", text)
+        if key in self.more:
+            self.more[key][1] += text != self.more[key][0]  # exact repeats say nothing new
             return
-        shown.add(text)
-        print(f"tscdl {command}: warning: {text}", file=file or sys.stderr)
+        self.more[key] = [text, 0]
+        print(f"tscdl {self.command}: warning: {text}", file=file or sys.stderr)
 
-    return show
+    def summary(self, file=None):
+        for first, n in self.more.values():
+            if n:
+                head = first if len(first) <= 60 else first[:57] + "..."
+                print(f"tscdl {self.command}: warning: {n} more like \"{head}\" (with other figures)",
+                      file=file or sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = warnings.showwarning
-    warnings.showwarning = _one_line_warnings(args.command)
+    show = warnings.showwarning = _one_line_warnings(args.command)
     try:
         code = args._main(args)
     except InputError as exc:
@@ -94,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         warnings.showwarning = previous
+        show.summary()
     return int(code or 0)
 
 
