@@ -205,6 +205,30 @@ def test_options_run(space):
                 assert m.global_draws(3)["alpha"][0].shape == (3,)
 
 
+def test_shared_noise_is_one_residual_sd_per_column_for_every_component(space):
+    """``noise="shared"``: sigma is one site of shape (d,), outside the component plate; the posterior, the
+    exported globals and the joint-draw protocol work on it as on the per-component sigma."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        m = BayesDPGMM(truncation=5, num_steps=30, min_steps=100, restarts=2, noise="shared").fit(space)
+    d = m.n_features_
+    assert tuple(m.guide_.median()["sigma"].shape) == (d,)
+    g = m.global_draws(4, seed=1)
+    assert g["sigma"][0].shape == (4, d) and g["sigma"][1] == ("feature",)
+    assert g["mu"][0].shape == (4, 5, d)
+    post = m.posterior(space, n_draws=4, seed=1)
+    assert all(np.all(np.isfinite(p)) for p in post.p_transition)
+    win, X = m._rows(space)
+    Xt = torch.as_tensor(m.scaler_.transform(X), dtype=torch.float64)
+    gen = torch.Generator().manual_seed(int(np.random.SeedSequence(1).generate_state(1)[0]))
+    m.guide_.sample(4, generator=gen)
+    for s in range(4):  # draw s of the exported globals gives path s back
+        p = torch.exp(m._log_resp(Xt, {k: torch.as_tensor(g[k][0][s]) for k in ("beta", "mu", "sigma", "W")}))
+        path = torch.multinomial(p, 1, replacement=True, generator=gen)[:, 0].numpy()
+        for i in range(len(space.ids)):
+            np.testing.assert_array_equal(path[win.rows(i)], post.paths[i][s])
+
+
 def test_convergence_warning_when_the_step_limit_is_hit(space):
     with pytest.warns(ConvergenceWarning, match="step count is a budget"):
         m = BayesDPGMM(truncation=4, num_steps=5, min_steps=100, restarts=1).fit(space)
@@ -241,7 +265,8 @@ def test_constant_and_huge_columns_stay_finite():
 def test_bad_parameters_are_input_errors(space):
     from tscdl_bayes.errors import InputError
 
-    for kw in (dict(guide="laplace"), dict(init="random"), dict(covariance="banded"), dict(tempering=2.0)):
+    for kw in (dict(guide="laplace"), dict(init="random"), dict(covariance="banded"), dict(tempering=2.0),
+               dict(noise="pooled")):
         with pytest.raises(InputError):
             BayesDPGMM(num_steps=2, restarts=1, **kw).fit(space)
 

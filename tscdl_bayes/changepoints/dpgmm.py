@@ -12,7 +12,9 @@ Algorithm 1, steps 4-8, with every quantity a posterior rather than a point:
      cost linear in d;
    - ``diagonal``: diag(sigma_k^2);  ``full``: diag(sigma_k) L_k L_k^T diag(sigma_k), L_k ~ LKJCholesky;
 
-   with sigma_kj ~ LogNormal(log noise_scale, noise_sd) per column;
+   with sigma_kj ~ LogNormal(log noise_scale, noise_sd) per column; ``noise = "shared"`` gives every component the
+   same sigma_j (one site outside the component plate: one sensor noise for all regimes), so no component can
+   widen its own diagonal to cover several segments;
 4. z_n ~ Categorical(pi), x_bar_n ~ N(mu_{z_n}, Sigma_{z_n}); z is enumerated and summed out exactly
    (``config_enumerate`` + ``TraceEnum_ELBO``); the globals get a mean-field Normal guide (``AutoNormal`` on the
    model with z hidden by ``poutine.block``), or a point (``AutoDelta``, ``guide="map"``);
@@ -100,13 +102,16 @@ from tscdl_bayes.inference.mixture import (  # noqa: E402 (the building blocks, 
     initial_sticks,
     kmeans_labels,
     lowrank_log_prob,
+    noise_prior,
     sample_components,
 )
 
 
-def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering):
+def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, shared_noise=False):
     """The generative model of the module docstring; z is enumerated (``config_enumerate`` is applied by callers)."""
     N = X.shape[0]
+    if shared_noise:  # one residual sd per column for every component (outside the component plate)
+        sigma = pyro.sample("sigma", noise_prior(prior))
     if alpha_prior is not None:
         shape, rate = (torch.tensor(float(v), dtype=DTYPE) for v in alpha_prior)
         a = pyro.sample("alpha", dist.Gamma(shape, rate))
@@ -119,7 +124,9 @@ def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering):
     else:
         log_pi = torch.zeros(1, dtype=DTYPE)
     with pyro.plate("component", K):
-        comps = sample_components(prior)
+        comps = sample_components(prior, noise=not shared_noise)
+    if shared_noise:
+        comps["sigma"] = sigma.expand(K, prior.dim)
     with pyro.plate("data", N, subsample_size=subsample_size) as idx, poutine.scale(scale=tempering):
         ll = component_log_prob(X[idx], comps, prior)  # (K, B)
         z = pyro.sample("z", dist.Categorical(logits=log_pi))
@@ -141,12 +148,16 @@ def _fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k
         k = k0 if est.init_components else int(np.clip(k0 + _INIT_SHIFTS[r % len(_INIT_SHIFTS)], 1, K))
         labels = kmeans_labels(Xs, k, seed)
     values, masses, _ = init_components(Xs, labels, K, est.prior_, rng)
+    shared = est.noise == "shared"
+    if shared:  # the mass-weighted rms of the clusters' residual sds
+        w = torch.as_tensor(masses / max(masses.sum(), 1e-12), dtype=DTYPE)[:, None]
+        values["sigma"] = torch.sqrt((w * values["sigma"] ** 2).sum(0))
     if K > 1:
         values["beta"] = initial_sticks(masses)
     if alpha_prior is not None:
         values["alpha"] = torch.tensor(float(est.alpha), dtype=DTYPE)
     model = config_enumerate(
-        lambda X: _dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau), default="parallel"
+        lambda X: _dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau, shared), default="parallel"
     )
     guide = auto_guide(model, ["z"], est.guide, init_to_value(values=values, fallback=init_to_median), est.init_scale)
     with fast_float():
@@ -179,6 +190,8 @@ class BayesDPGMM(ChangepointModel):
     alpha_prior : (shape, rate) of a Gamma prior on alpha; ``None`` keeps alpha fixed
     covariance, rank : ``lowrank`` with ``rank`` factors (default), ``diagonal`` or ``full``
     mean_scale, noise_scale, noise_sd, factor_scale, lkj : component priors (``ComponentPrior``), standardised units
+    noise : ``component`` (default: sigma_k per component) or ``shared`` (one sigma for all components; its fit
+        settles where the default's keeps climbing, docs/measurements.md "bayes-dpgmm at its optimum")
     tempering : power tau of each row's marginal likelihood sum_k pi_k N(x_n | k) in the fit (``poutine.scale`` on
         the data plate); ``"window"`` (default) = 1/window, since each frame appears in ``window`` overlapping rows
         and the product over rows counts its evidence that many times (module docstring, "Tempering"); ``None`` = 1.
@@ -204,8 +217,8 @@ class BayesDPGMM(ChangepointModel):
         "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
         "truncation": Int(lo=1), "alpha": Float(gt=0), "alpha_prior": Optional(Pair(Float(gt=0))),
         "covariance": Choice(*COVARIANCES), "rank": Int(lo=1), "mean_scale": Float(gt=0), "noise_scale": Float(gt=0),
-        "noise_sd": Float(gt=0), "factor_scale": Float(gt=0), "lkj": Float(gt=0),
-        "tempering": Optional(OneOf(Float(gt=0, le=1), Choice("window"))),
+        "noise_sd": Float(gt=0), "noise": Choice("component", "shared"), "factor_scale": Float(gt=0),
+        "lkj": Float(gt=0), "tempering": Optional(OneOf(Float(gt=0, le=1), Choice("window"))),
         "guide": Choice("normal", "map"), "init": Choice("kmeans", "sklearn"), "init_components": Optional(Int(lo=1)),
         "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0), "tol": Float(ge=0), "min_steps": Int(lo=0),
         "restarts": Int(lo=1), "subsample_size": Optional(Int(lo=0)), "init_scale": Float(gt=0), "jitter": Float(ge=0),
@@ -226,6 +239,7 @@ class BayesDPGMM(ChangepointModel):
         mean_scale: float = 1.0,
         noise_scale: float = 0.17,
         noise_sd: float = 1.5,
+        noise: str = "component",
         factor_scale: float = 1.0,
         lkj: float = 1.0,
         tempering: float | str | None = "window",
@@ -256,6 +270,7 @@ class BayesDPGMM(ChangepointModel):
         self.mean_scale = mean_scale
         self.noise_scale = noise_scale
         self.noise_sd = noise_sd
+        self.noise = noise
         self.factor_scale = factor_scale
         self.lkj = lkj
         self.tempering = tempering
@@ -297,6 +312,8 @@ class BayesDPGMM(ChangepointModel):
     def _check(self):
         if self.guide not in ("normal", "map"):
             raise InputError("guide", f"unknown guide {self.guide!r}", "use normal or map")
+        if self.noise not in ("component", "shared"):
+            raise InputError("noise", f"unknown noise {self.noise!r}", "use component or shared")
         if self.init not in ("kmeans", "sklearn"):
             raise InputError("init", f"unknown init {self.init!r}", "use kmeans or sklearn")
         if int(self.truncation) < 1:
@@ -377,6 +394,8 @@ class BayesDPGMM(ChangepointModel):
         """log p(z_n = k | x_n, globals) for a batch of draws of the globals (leading axes B, possibly none):
         (*B, N, K). The draws share one (N x d)(d x B K r) product, so a chunk of draws costs about one."""
         comps = {k: g[k] for k in ("mu", "sigma", "W", "L") if k in g}
+        if self.noise == "shared":  # (*B, d) -> (*B, K, d)
+            comps["sigma"] = comps["sigma"][..., None, :].expand(g["mu"].shape)
         ll = component_log_prob(X, comps, self.prior_)  # (*B, K, N)
         ll = ll.transpose(-1, -2) + self._log_weights(g)[..., None, :]
         return torch.log_softmax(ll, dim=-1)
@@ -451,6 +470,8 @@ class BayesDPGMM(ChangepointModel):
             "beta": ("stick",), "mu": ("component", "feature"), "sigma": ("component", "feature"),
             "W": ("component", "feature", "rank"), "L": ("component", "feature", "feature2"), "alpha": (),
         }
+        if self.noise == "shared":
+            dims["sigma"] = ("feature",)
         for name, value in draws.items():
             out[name] = (value.numpy(), dims[name])
         return out

@@ -24,6 +24,7 @@ __all__ = [
     "COVARIANCES",
     "DTYPE",
     "ComponentPrior",
+    "noise_prior",
     "sample_components",
     "component_log_prob",
     "lowrank_log_prob",
@@ -73,7 +74,13 @@ class ComponentPrior:
         return int(min(self.rank, self.dim))
 
 
-def sample_components(prior: ComponentPrior, prefix: str = "") -> dict[str, torch.Tensor]:
+def noise_prior(prior: ComponentPrior) -> dist.Distribution:
+    """sigma ~ LogNormal(log noise_scale, noise_sd) per column, as one event of size d."""
+    loc = torch.full((prior.dim,), math.log(prior.noise_scale), dtype=DTYPE)
+    return dist.LogNormal(loc, prior.noise_sd).to_event(1)
+
+
+def sample_components(prior: ComponentPrior, prefix: str = "", noise: bool = True) -> dict[str, torch.Tensor]:
     """Sample the component sites under the plates the caller has entered (their sizes give the batch shape).
 
     Sites: ``{prefix}mu`` (..., d), ``{prefix}sigma`` (..., d) and, by covariance, ``{prefix}W`` (..., d, r) or
@@ -81,11 +88,9 @@ def sample_components(prior: ComponentPrior, prefix: str = "") -> dict[str, torc
     """
     d = prior.dim
     zeros = torch.zeros(d, dtype=DTYPE)
-    loc = zeros + math.log(prior.noise_scale)
-    out = {
-        "mu": pyro.sample(f"{prefix}mu", dist.Normal(zeros, prior.mean_scale).to_event(1)),
-        "sigma": pyro.sample(f"{prefix}sigma", dist.LogNormal(loc, prior.noise_sd).to_event(1)),
-    }
+    out = {"mu": pyro.sample(f"{prefix}mu", dist.Normal(zeros, prior.mean_scale).to_event(1))}
+    if noise:
+        out["sigma"] = pyro.sample(f"{prefix}sigma", noise_prior(prior))
     if prior.covariance == "lowrank":
         r = prior.eff_rank
         factor = dist.Normal(torch.zeros(d, r, dtype=DTYPE), prior.factor_scale).to_event(2)
