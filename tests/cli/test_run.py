@@ -383,9 +383,9 @@ def test_activity_on_the_short_synthetic_demos_warns_once(tmp_path, capsys):
 
 
 def test_a_repeated_warning_is_printed_once(capsys):
-    from tscdl_bayes.cli import _one_line_warnings
+    from tscdl_bayes.cli import _OneLineWarnings
 
-    show = _one_line_warnings("run")
+    show = _OneLineWarnings("run")
     for _ in range(3):
         show(UserWarning("fold fit: the ELBO did not settle\n  within 400 steps"), UserWarning, "f.py", 1)
     show(UserWarning("another"), UserWarning, "f.py", 2)
@@ -394,10 +394,10 @@ def test_a_repeated_warning_is_printed_once(capsys):
 
 
 def test_warnings_that_differ_only_in_their_figures_are_counted_not_repeated(capsys):
-    from tscdl_bayes.cli import _one_line_warnings
+    from tscdl_bayes.cli import _OneLineWarnings
 
-    show = _one_line_warnings("run")
-    for elbo in (-812.5, -790.25, -801.0, -812.5):  # every jackknife fold, each with its own ELBO
+    show = _OneLineWarnings("run")
+    for elbo in (-812.5, -790.25, -801.0, -812.5, -801.0):  # every jackknife fold, each with its own ELBO
         show(UserWarning(f"fold: did not converge in 400 steps (final ELBO {elbo})"), UserWarning, "f.py", 1)
     show(UserWarning("demo03 has 5 frames"), UserWarning, "f.py", 2)
     show(UserWarning("demo07 has 5 frames"), UserWarning, "f.py", 2)  # names keep their digits: both shown

@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 _NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
-class _one_line_warnings:
+class _OneLineWarnings:
     """Show warnings as ``tscdl CMD: warning: ...`` lines (no source lines), once each.
 
     Warnings that differ only in their numbers (the same note from every jackknife fold or restart, each with its
@@ -69,20 +69,21 @@ class _one_line_warnings:
 
     def __init__(self, command: str):
         self.command = command
-        self.more: dict[str, list] = {}  # the text with its numbers blanked -> [first text, copies not shown]
+        self.seen: dict[str, list] = {}  # the text with its numbers blanked -> [first text, the other texts]
 
     def __call__(self, message, category, filename, lineno, file=None, line=None):
         text = " ".join(str(message).split())
         key = _NUMBER.sub("#", text)
-        if key in self.more:
-            self.more[key][1] += text != self.more[key][0]  # exact repeats say nothing new
+        if key in self.seen:
+            if text != self.seen[key][0]:  # exact repeats say nothing new
+                self.seen[key][1].add(text)
             return
-        self.more[key] = [text, 0]
+        self.seen[key] = [text, set()]
         print(f"tscdl {self.command}: warning: {text}", file=file or sys.stderr)
 
     def summary(self, file=None):
-        for first, n in self.more.values():
-            if n:
+        for first, others in self.seen.values():
+            if n := len(others):
                 head = first if len(first) <= 60 else first[:57] + "..."
                 print(f"tscdl {self.command}: warning: {n} more like \"{head}\" (with other figures)",
                       file=file or sys.stderr)
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = warnings.showwarning
-    show = warnings.showwarning = _one_line_warnings(args.command)
+    show = warnings.showwarning = _OneLineWarnings(args.command)
     try:
         code = args._main(args)
     except InputError as exc:
