@@ -148,6 +148,38 @@ def test_segments_recover_each_demos_activities_and_draws_are_reproducible():
                                   model.global_draws(3, 0)["segment_rate"][0])
 
 
+def test_segment_score_with_drift_is_the_gaussian_marginal():
+    """The drift term of ``_segment_table``: seg(a, b) - seg(c, d) equals the difference of the exact Gaussian
+    marginals, y_j ~ N(0, v I + s_j^2 1 1' + g^2 u u'), u(t) = (t - t_mid) / n, of the two segments' frames (the
+    terms it drops are the same for every segment of that length: -n/2 log(2 pi v) - y'y / (2 v))."""
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(3)
+    T, p = 40, 2
+    y = rng.normal(size=(T, p)) + np.linspace(0, 2, T)[:, None]  # a drifting mean
+    m = ContextSegments(drift=1.5, block=1)
+    m.power_, m.between_, m.duration_, m.width_ = 0.5, np.array([2.0, 0.7]), 1, 4
+    seg = m._segment_table(y)
+
+    def exact(a, b):
+        n = b - a + 1
+        u = (np.arange(n) - (n - 1) / 2.0) / n
+        out = 0.0
+        for j in range(p):
+            cov = 2.0 * np.eye(n) + m.between_[j] * np.ones((n, n)) + 1.5**2 * np.outer(u, u)
+            yj = y[a : b + 1, j]
+            out += multivariate_normal(np.zeros(n), cov).logpdf(yj) + 0.5 * n * np.log(2 * np.pi * 2.0) \
+                + yj @ yj / (2 * 2.0)
+        return out
+
+    for a, b in ((0, 9), (5, 30), (12, 39), (7, 7)):
+        assert float(seg(np.array(a), np.array(b))) == pytest.approx(exact(a, b), rel=1e-9, abs=1e-9)
+    flat = ContextSegments(block=1)
+    flat.power_, flat.between_, flat.duration_, flat.width_ = 0.5, m.between_, 1, 4
+    # the drift raises the evidence for one segment over a drifting stretch against the constant mean
+    assert float(seg(np.array(0), np.array(39))) > float(flat._segment_table(y)(np.array(0), np.array(39)))
+
+
 def test_segments_pruned_recursion_gives_the_exact_posterior_on_a_task():
     """The default pruning (1e-12 of the best candidate) against the exact recursion: same rate posterior, same
     draws, same P(change) to 1e-8."""

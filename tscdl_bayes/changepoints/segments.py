@@ -99,6 +99,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         number of segments S for all demos, with a posterior; module docstring)
     max_steps : the largest S of the shared count's prior (0: from the data, module docstring)
     balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, ..., 128
+    drift : sd g of a linear drift of the segment mean across a segment, in within-segment sds (``_segment_table``):
+        a posture that drifts during one exercise set stays one segment; 0 = constant means (the default)
     prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
@@ -113,12 +115,13 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     steps = "free"
     max_steps = 0
     balance = 0.0
+    drift = 0.0
 
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
         "prune": Float(ge=0, lt=1),
         "duration_shape": Float(ge=0), "steps": Choice("free", "shared"), "max_steps": Int(lo=0),
-        "balance": Float(ge=0),
+        "balance": Float(ge=0), "drift": Float(ge=0),
     }
 
     def __init__(
@@ -138,6 +141,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         steps: str = "free",
         max_steps: int = 0,
         balance: float = 0.0,
+        drift: float = 0.0,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
         progress: bool | None = None,
@@ -157,6 +161,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.steps = steps
         self.max_steps = max_steps
         self.balance = balance
+        self.drift = drift
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
         self.progress = progress
@@ -175,19 +180,34 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     def _segment_table(self, y: np.ndarray) -> SegmentScore:
         """seg(a, b): log marginal likelihood of blocks a..b (frames edges[a]..edges[b+1]-1) as one segment, up to
         terms every segmentation of the demo shares: -1/2 sum_j log(1 + n s_j^2 / v) + sum_j A_j^2 s_j^2 /
-        (2 v (v + n s_j^2)), n frames, A their sum, v = 1 / power; computed on demand from cumulative sums."""
+        (2 v (v + n s_j^2)), n frames, A their sum, v = 1 / power; computed on demand from cumulative sums.
+
+        With ``drift`` = g > 0 the mean also drifts linearly across the segment, y(t) = mu + beta u(t) + e with
+        u(t) = (t - t_mid) / n and beta_j ~ N(0, g^2) (the change of the mean over the segment, in within-segment
+        sds). u is orthogonal to the constant, so the drift adds the same form once more: -1/2 log(1 + U g^2 / v)
+        + B_j^2 g^2 / (2 v (v + U g^2)), U = sum u^2 = (n^2 - 1) / (12 n), B_j = sum_t u(t) y_j(t)."""
         T, p = y.shape
         edges = self._blocks(T)
         v = 1.0 / self.power_
         s2 = self.between_
         C = np.concatenate([np.zeros((1, p)), np.cumsum(y, axis=0)])[edges]
         D = self.duration_
+        g2 = float(self.drift) ** 2
+        if g2 > 0:
+            t = np.arange(T, dtype=float)[:, None]
+            Ct = np.concatenate([np.zeros((1, p)), np.cumsum(t * y, axis=0)])[edges]
 
         def fn(a, b):
             n = edges[b + 1] - edges[a]
             A = C[b + 1] - C[a]
             ns = n[..., None] * s2
             val = (-0.5 * np.log1p(ns / v) + A**2 * s2 / (2 * v * (v + ns))).sum(-1)
+            if g2 > 0:
+                nf = np.maximum(n, 1).astype(float)
+                mid = (edges[a] + edges[b + 1] - 1) / 2.0
+                B = (Ct[b + 1] - Ct[a] - mid[..., None] * A) / nf[..., None]
+                U = ((nf**2 - 1.0) / (12.0 * nf))[..., None]
+                val = val + (-0.5 * np.log1p(U * g2 / v) + B**2 * g2 / (2 * v * (v + U * g2))).sum(-1)
             return np.where(n >= D, val, -np.inf)
 
         return SegmentScore(len(edges) - 1, fn)
