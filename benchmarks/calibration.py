@@ -436,13 +436,17 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
     uniform on the model's grid; each demo's excess lengths are Dirichlet-multinomial(a) (Dirichlet shares, then a
     multinomial), segment means N(0, diag(s^2)), frames N(mean, I). The pieces the model estimates from data are set
     to the prior's, as in :func:`sbc_activity`; the recursions prune as the preset does. The rank is that of the first
-    demo's first change among draws of (S, a) from the pooled posterior, then of its segmentation given them."""
+    demo's first change among draws of (S, a) from the pooled posterior, then of its segmentation given them. With
+    the preset's ``drift`` g > 0 each segment's mean also drifts across it, beta ~ N(0, g^2) per dimension times
+    u(t) = (t - t_mid) / n, as in ``ContextSegments._segment_table``."""
     from tscdl_bayes.changepoints.segments import _BALANCES, ContextSegments
+    from tscdl_bayes.config import load_model
     from tscdl_bayes.inference.partition import counted_partition, counted_sample, partition_posterior
 
     rng = np.random.default_rng([16, rep])
     p, D, n_demos, s_max = 2, 5, 3, 6
-    m = ContextSegments(block=1, random_state=rep)
+    g = float(load_model("activity-steps").changepoint_params.get("drift", 0.0))
+    m = ContextSegments(block=1, drift=g, random_state=rep)
     m.width_, m.power_, m.duration_ = 4, 1.0, D
     m.between_ = np.full(p, 4.0)
     S = int(rng.integers(1, s_max + 1))
@@ -455,7 +459,12 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
         ends = np.cumsum(lengths)[:-1] - 1
         if d == 0:
             first = int(ends[0]) + 1 if len(ends) else n_frames
-        y = np.concatenate([rng.normal(0.0, np.sqrt(m.between_)) + rng.normal(0.0, 1.0, size=(n, p)) for n in lengths])
+        parts = []
+        for n in lengths:
+            u = (np.arange(n) - (n - 1) / 2.0)[:, None] / n
+            drift = rng.normal(0.0, g, size=p) * u if g > 0 else 0.0
+            parts.append(rng.normal(0.0, np.sqrt(m.between_)) + drift + rng.normal(0.0, 1.0, size=(n, p)))
+        y = np.concatenate(parts)
         seg = m._segment_table(y)
         post = partition_posterior(seg, D, 1.0 / (n_frames / s_max), prune=m.prune, backward=False)
         tables.append(counted_partition(seg, D, post, s_max, np.asarray(_BALANCES)))

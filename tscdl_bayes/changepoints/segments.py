@@ -13,7 +13,8 @@ covariance of segment means is diagonal (both estimated from all demos)::
     segment lengths     L - D ~ NegBin(r, q), L >= D (``min_duration``, default 3 context widths; r = 1 is
                         the geometric q (1 - q)^(L - D); r > 1 makes lengths near the typical one likelier)
     segment means       mu ~ N(0, diag(s^2))                       (s^2: the between-segment variance)
-    statistics          y(t) | mu ~ N(mu, I), likelihood raised to 1 / width (``power``)
+    drift (optional)    beta ~ N(0, g^2 I), u(t) = (t - t_mid) / n  (``drift`` = g; the activity-steps preset: 1)
+    statistics          y(t) | mu, beta ~ N(mu + beta u(t), I), likelihood raised to 1 / width (``power``)
 
 The power counts each frame once: neighbouring context windows share width - 1 frames. (q, r) has a uniform
 prior on a grid of mean segment lengths and shapes r (1, 2, 4, 8); its posterior pools all demos. Inference is
@@ -100,7 +101,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     max_steps : the largest S of the shared count's prior (0: from the data, module docstring)
     balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, ..., 128
     drift : sd g of a linear drift of the segment mean across a segment, in within-segment sds (``_segment_table``):
-        a posture that drifts during one exercise set stays one segment; 0 = constant means (the default)
+        a posture that drifts during one exercise set stays one segment; 0 = constant means (the default here;
+        the activity-steps preset sets 1, chosen on the real-signal tuning tasks)
     prune : a change candidate whose weight falls below ``prune`` times the largest one is dropped (Fearnhead & Liu
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
