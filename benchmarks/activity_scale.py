@@ -59,9 +59,11 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
     print(f"  {'model':22s} {'T':>6s} {'fit s':>7s} {'draws s':>8s} {'ms/frame':>9s}")
     fixed = {"changepoints.context": int(width)}
     runs = [("activity", fixed, max(frames)), ("activity-steps", fixed, max(frames)),
+            ("activity-steps", {**fixed, "changepoints.drift": 0.0}, max(frames)),  # what its drift costs
             ("activity", {**fixed, "changepoints.prune": 0.0}, exact_up_to), ("activity-hsmm", fixed, hsmm_up_to)]
     for name, over, up_to in runs:
-        label = name + (" (exact)" if "changepoints.prune" in over else "")
+        label = name + (" (exact)" if "changepoints.prune" in over else "") + (
+            " (no drift)" if "changepoints.drift" in over else "")
         ts, secs, fits = [], [], []
         for T in frames:
             if T > len(x) or T > up_to:
