@@ -83,7 +83,8 @@ def noise_prior(prior: ComponentPrior) -> dist.Distribution:
 def sample_components(prior: ComponentPrior, prefix: str = "", noise: bool = True) -> dict[str, torch.Tensor]:
     """Sample the component sites under the plates the caller has entered (their sizes give the batch shape).
 
-    Sites: ``{prefix}mu`` (..., d), ``{prefix}sigma`` (..., d) and, by covariance, ``{prefix}W`` (..., d, r) or
+    Sites: ``{prefix}mu`` (..., d), ``{prefix}sigma`` (..., d; left to the caller when ``noise`` is False, e.g. one
+    sigma shared by all components) and, by covariance, ``{prefix}W`` (..., d, r) or
     ``{prefix}L`` (..., d, d) (correlation Cholesky factor).
     """
     d = prior.dim
