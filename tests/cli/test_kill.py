@@ -82,3 +82,22 @@ def test_killed_runs_leave_the_old_or_the_complete_new_output(tmp_path):
     subprocess.run(_command(out, "--force", "--set", "pruning.rho=0.6"), env=_env(), check=True, capture_output=True)
     assert _is_complete_new(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "reference"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_any_moment_of_startup_exits_130_and_says_so(tmp_path):
+    """SIGINT from the first import on: exit status 130 with a one-line message and no output folder, never what a
+    Ctrl-C during the imports used to give: a traceback and death by SIGINT (-2), numpy's ImportError (1), or a
+    run that went on to finish (0)."""
+    out = tmp_path / "out"
+    for delay in (0.05, 0.1, 0.2, 0.3, 0.4, 0.6):
+        proc = subprocess.Popen(_command(out, "--force"), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        text = err.decode()
+        assert not out.exists()
+        if proc.returncode == -signal.SIGINT and not text:
+            continue  # the signal came before the interpreter ran any of our code (its default: die by SIGINT)
+        assert proc.returncode == 130, (delay, proc.returncode, text[-500:])
+        assert "Traceback" not in text and "interrupted" in text.splitlines()[-1], (delay, text[-500:])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
+import signal
 import sys
 
 from tscdl_bayes.errors import EXIT_INPUT, InputError
@@ -89,21 +90,37 @@ class _OneLineWarnings:
                       file=file or sys.stderr)
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's code for a command stopped by Ctrl-C
+
+
+def _hold_ctrl_c() -> None:
+    """Hold SIGINT while the command starts (:func:`run`, ``__main__``): third-party imports turn a Ctrl-C that lands
+    inside them into an ImportError, swallow it, or leave the interpreter to die by SIGINT at exit."""
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def _deliver_ctrl_c() -> None:
+    """Let SIGINT through again; one that came while it was held is raised here, inside :func:`main`'s handler."""
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     previous = warnings.showwarning
     show = warnings.showwarning = _OneLineWarnings(args.command)
     try:
+        _deliver_ctrl_c()
         code = args._main(args)
     except InputError as exc:
         print(f"tscdl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"tscdl {args.command}: interrupted; the output folder is left as it was, and finished jackknife runs resume on the next run", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader went away (``tscdl describe DATA | head``): not an error of ours
         import os
 
@@ -116,5 +133,22 @@ def main(argv: list[str] | None = None) -> int:
     return int(code or 0)
 
 
+def run() -> None:
+    """The ``tscdl`` command (and ``python -m tscdl_bayes.cli``): :func:`main`, then exit with its code.
+
+    After an interrupt that :func:`main` handled, CPython may still end the process by SIGINT at shutdown (exit
+    status -2 instead of the 130 printed; seen when Ctrl-C lands while a module is being imported), so that exit
+    skips the interpreter's shutdown: the command's own cleanup has already run."""
+    _hold_ctrl_c()
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

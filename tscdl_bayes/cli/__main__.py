@@ -1,5 +1,9 @@
+import signal
 import sys
 
-from tscdl_bayes.cli import main
+if hasattr(signal, "pthread_sigmask"):  # a Ctrl-C during the imports waits for main() (cli._hold_ctrl_c)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
-sys.exit(main())
+from tscdl_bayes.cli import run  # noqa: E402
+
+run()
