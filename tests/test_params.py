@@ -100,7 +100,7 @@ def test_python_objects_are_checked_before_any_work():
     ("slds", "changepoints.noise=bogus", "key 'changepoints.noise' is 'bogus'; use one of diag, lowrank"),
     ("slds", "changepoints.n_regimes=1", "key 'changepoints.n_regimes' is 1; use an integer >= 2"),
     ("slds", "changepoints.inference=hmc", "key 'changepoints.inference' is 'hmc'; use one of svi, nuts"),
-    ("bayes-dpgmm", "posterior.event_method=foo", "key 'posterior.event_method' is 'foo'; use one of kmeans, dpgmm"),
+    ("bayes-dpgmm", "posterior.event_method=foo", "key 'posterior.event_method' is 'foo'; use one of kmeans, exclusive, dpgmm"),
     ("tscdl-point", "changepoints.truncation=0", "key 'changepoints.truncation' is 0; use an integer >= 1"),
     ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # gone: issue 12
 ])

@@ -108,7 +108,7 @@ class Segmenter(Parameterised):
     n_draws : joint posterior draws of the regime paths (1 for a point estimate)
     interval : mass of the credible intervals of transition times (0.9 = 90%)
     min_p : Bayesian transitions with P(exists) below this are not reported
-    event_method : how draws' times are grouped into events ("kmeans" or "dpgmm")
+    event_method : how draws' times are grouped into events ("kmeans"; "exclusive", which also merges neighbouring groups no draw has both of; or "dpgmm")
     min_gap : change points of one draw closer than this many frames are one transition (the last of them);
         0 keeps the paper's raw rule (see transitions/candidates.py)
     fit_draws : the transition-state mixture is fitted on the candidates of this many evenly spaced draws (0: all)
@@ -123,7 +123,7 @@ class Segmenter(Parameterised):
         "changepoints": Anything(), "clusterer": Anything(), "modality": Choice("K", "Z", "K+Z"),
         "standardize": Bool(), "rho": Float(ge=0, lt=1), "pruning_level": Choice("inner", "outer"),
         "weights": Choice("auto", "equal", "skill", "duration"), "n_draws": Int(lo=1), "interval": Float(gt=0, lt=1),
-        "min_p": Float(ge=0, le=1), "event_method": Choice("kmeans", "dpgmm"), "min_gap": Int(lo=0),
+        "min_p": Float(ge=0, le=1), "event_method": Choice("kmeans", "exclusive", "dpgmm"), "min_gap": Int(lo=0),
         "fit_draws": Int(lo=0), "jackknife": Bool(),
         "jackknife_method": Choice("dpgmm", "kmeans"), "alpha4": Float(gt=0), "random_state": Optional(Int(lo=0)),
         "name": Optional(Str()), "progress": Optional(Bool()),

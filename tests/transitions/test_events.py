@@ -108,3 +108,31 @@ def test_credible_interval():
     # values on the sample's own grid (frames stay integers)
     lo, hi = credible_interval(np.array([10, 12, 13, 17, 20]), 0.8)
     assert lo in (10, 12, 13, 17, 20) and hi in (10, 12, 13, 17, 20) and lo <= hi
+
+
+def test_exclusive_merges_one_change_whose_time_is_spread_over_many_frames():
+    # every draw has the change once, somewhere in 60 frames: split at 3-frame gaps it is several events, none of
+    # them held by half the draws; the exclusive grouping sees that no draw has two of them and makes them one
+    rng = np.random.default_rng(0)
+    times = np.concatenate([rng.choice(np.r_[100:110, 125:135, 150:160], size=100), np.full(100, 300)])
+    draws = np.concatenate([np.arange(100), np.arange(100)])
+    split = group_events(times, draws, n_draws=100, method="kmeans")
+    assert len(split) == 4 and max(e.p for e in split if e.mean < 200) < 0.5
+    merged = group_events(times, draws, n_draws=100, method="exclusive")
+    assert [round(e.p, 2) for e in merged] == [1.0, 1.0]
+    assert merged[0].lo < 110 and merged[0].hi >= 150 and merged[1].median == 300
+
+
+def test_exclusive_keeps_independent_neighbours_apart():
+    # two events 20 frames apart that half the draws each have, independently: they share draws, so stay two
+    rng = np.random.default_rng(1)
+    a, b = np.flatnonzero(rng.random(100) < 0.5), np.flatnonzero(rng.random(100) < 0.5)
+    times = np.concatenate([np.full(len(a), 50), np.full(len(b), 70)])
+    evs = group_events(times, np.concatenate([a, b]), n_draws=100, method="exclusive")
+    assert [e.median for e in evs] == [50, 70]
+
+
+def test_exclusive_keeps_a_minority_event_that_could_be_exclusive_by_chance():
+    # one draw of five puts its change at 5, the others near 40: no shared draw, but that is likely by chance
+    evs = group_events([5, 40, 41, 40, 39], [4, 0, 1, 2, 3], n_draws=5, method="exclusive")
+    assert len(evs) == 2 and evs[0].p == pytest.approx(0.2)

@@ -11,7 +11,12 @@ Grouping: ``kmeans`` (the default) first splits the sorted pooled times wherever
 ``gap`` frames apart (so an event that only a few draws have keeps its own, small P(exists)), then splits each
 group further by 1-d k-means (quantile start, deterministic) into m events, m = the median number of the group's
 times per draw that has any; ``dpgmm`` clusters the pooled times by a DP-GMM with concentration alpha4
-(Algorithm 1, step 21, as the paper does for the jackknife).
+(Algorithm 1, step 21, as the paper does for the jackknife). ``exclusive`` is ``kmeans`` after one more step:
+neighbouring gap groups that no draw has times in both of are merged when so complete an exclusion is unlikely
+for independent events (the hypergeometric chance of no shared draw below :data:`EXCLUSIVE_LEVEL`). Draws that put
+one change either here or some frames further on, never both, describe one change whose time is uncertain; split
+at the gaps, it becomes several events of which none may reach P(exists) 0.5 although nearly every draw has it (a
+model with one number of steps shared by all demos spreads a weak step boundary so).
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ __all__ = ["Event", "group_events", "credible_interval"]
 
 #: smallest prior sd (frames) of an event's time in the ``dpgmm`` grouping
 MIN_EVENT_SD = 1.0
+#: ``exclusive`` grouping: neighbouring groups with no shared draw merge when that chance is below this level
+EXCLUSIVE_LEVEL = 0.01
 
 
 @dataclass
@@ -72,10 +79,39 @@ def _gap_groups(times: np.ndarray, gap: float) -> list[np.ndarray]:
     return np.split(order, breaks)
 
 
-def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int, gap: float) -> np.ndarray:
-    if method == "kmeans":
+def _p_no_shared_draw(n_a: int, n_b: int, n_draws: int) -> float:
+    """The chance that two events held by n_a and n_b of n_draws draws, independently of each other, share no
+    draw: C(n_draws - n_a, n_b) / C(n_draws, n_b) (hypergeometric), in log space."""
+    from scipy.special import gammaln
+
+    if n_a + n_b > n_draws:
+        return 0.0
+    lc = lambda n, k: gammaln(n + 1) - gammaln(k + 1) - gammaln(n - k + 1)  # noqa: E731
+    return float(np.exp(lc(n_draws - n_a, n_b) - lc(n_draws, n_b)))
+
+
+def _merge_exclusive(groups: list[np.ndarray], draws: np.ndarray, n_draws: int, level: float) -> list[np.ndarray]:
+    """Merge neighbouring groups (in time order) whose draws are disjoint, when the chance of that for
+    independent events is below ``level`` (module docstring)."""
+    out: list[np.ndarray] = []
+    for g in groups:
+        if out:
+            a, b = np.unique(draws[out[-1]]), np.unique(draws[g])
+            if not np.intersect1d(a, b).size and _p_no_shared_draw(len(a), len(b), n_draws) < level:
+                out[-1] = np.concatenate([out[-1], g])
+                continue
+        out.append(g)
+    return out
+
+
+def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int, gap: float,
+             n_draws: int = 0) -> np.ndarray:
+    if method in ("kmeans", "exclusive"):
         centres = []
-        for idx in _gap_groups(times, gap):
+        groups = _gap_groups(times, gap)
+        if method == "exclusive":
+            groups = _merge_exclusive(groups, draws, max(n_draws, int(draws.max()) + 1), EXCLUSIVE_LEVEL)
+        for idx in groups:
             counts = np.bincount(draws[idx])
             counts = counts[counts > 0]
             m = max(1, int(np.round(np.median(counts))))
@@ -93,7 +129,7 @@ def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, se
                                  cov_prior_scale=scale)
         lab, _, _ = fit_dpgmm(times[:, None].astype(float), settings, seed)
         return np.unique([times[lab == k].mean() for k in np.unique(lab)])
-    raise OptionError("event_method", method, "one of kmeans, dpgmm")
+    raise OptionError("event_method", method, "one of kmeans, exclusive, dpgmm")
 
 
 def group_events(
@@ -112,7 +148,7 @@ def group_events(
     draws = np.asarray(draws, dtype=int)
     if len(times) == 0:
         return []
-    centres = _centres(times, draws, method, alpha, seed, gap)
+    centres = _centres(times, draws, method, alpha, seed, gap, n_draws)
     nearest = np.argmin(np.abs(times[:, None] - centres[None, :]), axis=1)
     events = []
     for k, c in enumerate(centres):
