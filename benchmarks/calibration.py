@@ -639,7 +639,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("calibration-out"))
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override a preset value for the coverage fits (records go to --out; use a fresh one)")
+                    help="override a preset value for the coverage fits (logged with each fit; an --out holding fits of "
+                         "other values is refused)")
     ap.add_argument("--tuning", action="store_true",
                     help="score the tuning seeds instead (for choosing defaults; never reported)")
     args = ap.parse_args(argv)
@@ -662,6 +663,11 @@ def main(argv=None) -> int:
     # one log per set of conditions, so several processes can share --out; every log is read back
     log = args.out / f"fits-{'-'.join(conditions)}.jsonl"
     records = [r for f in sorted(args.out.glob("fits*.jsonl")) for r in _load(f)]
+    stale = sorted({tuple(r.get("set", [])) for r in records} - {tuple(sorted(args.set))})
+    if stale:  # a resumed sweep reuses the logged fits: they must come from the same preset values
+        print(f"calibration: {args.out} holds fits made with --set {list(stale[0]) or 'none'}, not "
+              f"{sorted(args.set) or 'none'}; use another --out (or the same --set values to resume)", file=sys.stderr)
+        return 2
     done = {(r["model"], r["condition"], r["seed"]) for r in records}
     models = list(args.models) + ([] if args.no_jackknife else ["jackknife"])
     jk_seeds = set(seeds[: args.jackknife_seeds])
@@ -678,6 +684,7 @@ def main(argv=None) -> int:
         tried += 1
         try:
             rec = run_fit(m, c, s, args.demos, overrides)
+            rec["set"] = sorted(args.set)
         except Exception as exc:  # one failed fit is reported, not a lost sweep
             print(f"{m} {c} seed {s}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             failed += 1
