@@ -201,15 +201,18 @@ def _memory_demos(x: np.ndarray):
     return DemoSet([Demonstration(id="sim", kinematics=x, columns=cols)])
 
 
-def sbc_dpgmm(rep: int, n_rows: int, n_draws: int) -> float:
-    """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'."""
+def sbc_dpgmm(rep: int, n_rows: int, n_draws: int, scale_rows: bool = True) -> float:
+    """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'.
+    The fit z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as drawn" variant) fits
+    them in the units the priors drew them in, which is the model the data came from."""
     import torch
 
     from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
     from tscdl_bayes.states import build_states
 
     rng = np.random.default_rng([12, rep])
-    m = BayesDPGMM(window=1, basis="raw", truncation=5, restarts=1, num_steps=300, random_state=rep)
+    fit = dict(_preset_fit("bayes-dpgmm", ("restarts", "num_steps")))  # its SVI as the preset runs it
+    m = BayesDPGMM(window=1, basis="raw", truncation=5, random_state=rep, scale_rows=scale_rows, **fit)
     d = 2
     K, a = m.truncation, m.alpha
     beta = rng.beta(1.0, a, size=K - 1)
@@ -276,12 +279,12 @@ SBC_FIT: dict = {}
 
 
 @functools.lru_cache(maxsize=None)
-def _preset_fit(preset: str) -> tuple[tuple[str, object], ...]:
-    """The preset's restarts and init_start (and its pause regime), read once."""
+def _preset_fit(preset: str, keys: tuple[str, ...] = ("restarts", "init_start")) -> tuple[tuple[str, object], ...]:
+    """The preset's values of ``keys`` (by default its restarts and init_start, and its pause regime), read once."""
     from tscdl_bayes.config import load_model
 
     cp = load_model(preset).build().changepoints
-    keys = ("restarts", "init_start") + (("rest",) if hasattr(cp, "rest") else ())
+    keys = tuple(keys) + (("rest",) if hasattr(cp, "rest") else ())
     return tuple((k, getattr(cp, k)) for k in keys)
 
 
@@ -550,7 +553,8 @@ def sbc_activity_hsmm_known_globals(rep: int, n_frames: int, n_draws: int) -> fl
 
 
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
-SBC = (("bayes-dpgmm", sbc_dpgmm, 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
+SBC = (("bayes-dpgmm", sbc_dpgmm, 40),
+       ("bayes-dpgmm|rows as drawn", functools.partial(sbc_dpgmm, scale_rows=False), 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
        ("slds", sbc_slds, 60), ("slds|known globals", sbc_slds_known_globals, 60), ("activity", sbc_activity, 120),
        ("activity-steps", sbc_activity_steps, 120), ("activity-hsmm", sbc_activity_hsmm, 120),
        ("activity-hsmm|overlapping regimes", functools.partial(sbc_activity_hsmm, mean_precision=1.0), 120),

@@ -3,6 +3,7 @@ brute-force marginal, and the posterior's behaviour on the paper's synthetic tas
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 import warnings
 
@@ -227,6 +228,24 @@ def test_shared_noise_is_one_residual_sd_per_column_for_every_component(space):
         path = torch.multinomial(p, 1, replacement=True, generator=gen)[:, 0].numpy()
         for i in range(len(space.ids)):
             np.testing.assert_array_equal(path[win.rows(i)], post.paths[i][s])
+
+
+def test_scale_rows_false_fits_the_rows_in_their_own_units(space):
+    """``scale_rows=False`` (simulation-based calibration's data are in the priors' units): the scaler is the
+    identity, and the same rows stretched tenfold are fitted with other components, where z-scoring hides it."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        m = BayesDPGMM(truncation=5, num_steps=30, min_steps=100, restarts=1, scale_rows=False).fit(space)
+        _, X = m._rows(space)
+        np.testing.assert_array_equal(m.scaler_.transform(X), X)
+        wide = dataclasses.replace(space, states=[x * 10.0 for x in space.states])
+        mus = {}
+        for scale in (True, False):
+            for name, sp in (("as is", space), ("wide", wide)):
+                fit = BayesDPGMM(truncation=5, num_steps=30, min_steps=100, restarts=1, scale_rows=scale).fit(sp)
+                mus[scale, name] = fit.guide_.median()["mu"].numpy()
+    np.testing.assert_allclose(mus[True, "as is"], mus[True, "wide"], atol=1e-6)
+    assert not np.allclose(mus[False, "as is"], mus[False, "wide"], atol=1e-2)
 
 
 def test_convergence_warning_when_the_step_limit_is_hit(space):

@@ -207,6 +207,9 @@ class BayesDPGMM(ChangepointModel):
     subsample_size : rows per SVI step (the data plate is subsampled and rescaled); ``None`` uses all rows
     init_scale : initial sd of the mean-field guide (unconstrained space)
     jitter : variance floor added to every component's diagonal (standardised units)
+    scale_rows : z-score the rows' columns before the priors apply (default: the priors are in standardised units);
+        ``False`` fits the rows as given, for data already in the priors' units (simulation-based calibration draws
+        its data sets from these priors, and z-scoring them would fit under other priors than they came from)
     jit : compile the ELBO (``JitTraceEnum_ELBO``; several times faster per step on small data)
     progress : progress bars (``None``: only on a terminal)
     random_state : seed of the fit
@@ -222,7 +225,7 @@ class BayesDPGMM(ChangepointModel):
         "guide": Choice("normal", "map"), "init": Choice("kmeans", "sklearn"), "init_components": Optional(Int(lo=1)),
         "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0), "tol": Float(ge=0), "min_steps": Int(lo=0),
         "restarts": Int(lo=1), "subsample_size": Optional(Int(lo=0)), "init_scale": Float(gt=0), "jitter": Float(ge=0),
-        "jit": Bool(), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
+        "scale_rows": Bool(), "jit": Bool(), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
     }
 
     def __init__(
@@ -255,6 +258,7 @@ class BayesDPGMM(ChangepointModel):
         subsample_size: int | None = 2048,
         init_scale: float = 0.01,
         jitter: float = 1e-6,
+        scale_rows: bool = True,
         jit: bool = True,
         progress: bool | None = False,
         random_state: int | None = 0,
@@ -286,6 +290,7 @@ class BayesDPGMM(ChangepointModel):
         self.subsample_size = subsample_size
         self.init_scale = init_scale
         self.jitter = jitter
+        self.scale_rows = scale_rows
         self.jit = jit
         self.progress = progress
         self.random_state = random_state
@@ -325,7 +330,8 @@ class BayesDPGMM(ChangepointModel):
         self._check()
         start = time.perf_counter()
         win, X = self._rows(space)
-        self.scaler_ = ColumnScaler.fit(X)
+        d = X.shape[1]
+        self.scaler_ = ColumnScaler.fit(X) if self.scale_rows else ColumnScaler(np.zeros(d), np.ones(d))
         Xs = self.scaler_.transform(X)
         N, d = Xs.shape
         K = int(max(1, min(self.truncation, N)))
