@@ -20,8 +20,9 @@
 2. Simulation-based calibration (Talts et al. 2018). Data sets drawn from each model's own prior; the rank of the
    true first transition time among the posterior draws' first transition times (ties broken at random); a rank
    histogram and a chi-square test of uniformity (``SBC``). ``bayes-dpgmm`` is run with window 1 (its prior is a
-   prior over single rows; with overlapping windows no data set is drawn from it) on one demo of iid rows; ``arhmm``
-   on one demo simulated from its sticky HDP-HMM prior, states not standardised; ``slds`` on the same switching
+   prior over single rows; with overlapping windows no data set is drawn from it) on one demo of iid rows, with the
+   preset's restarts and SVI steps; ``arhmm`` on one demo simulated from its sticky HDP-HMM prior, states not
+   standardised; ``slds`` on the same switching
    dynamics as a latent state seen through its sensor noise; ``activity`` on statistics drawn from its
    product-partition prior (the exact recursion and its draws; the context statistics are a transform of the data,
    not part of the generative model); ``activity-steps`` on three demos sharing a count and a balance drawn from
@@ -203,8 +204,9 @@ def _memory_demos(x: np.ndarray):
 
 def sbc_dpgmm(rep: int, n_rows: int, n_draws: int, scale_rows: bool = True) -> float:
     """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'.
-    The fit z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as drawn" variant) fits
-    them in the units the priors drew them in, which is the model the data came from."""
+    The fit has the preset's restarts and SVI steps (one short fit over-splits a dominant component: stop 24,
+    docs/measurements.md) and z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as
+    drawn" variant) fits them in the units the priors drew them in."""
     import torch
 
     from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
@@ -554,7 +556,8 @@ def sbc_activity_hsmm_known_globals(rep: int, n_frames: int, n_draws: int) -> fl
 
 #: the model each SBC replicate exercises, its function and data size (rows / frames)
 SBC = (("bayes-dpgmm", sbc_dpgmm, 40),
-       ("bayes-dpgmm|rows as drawn", functools.partial(sbc_dpgmm, scale_rows=False), 40), ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
+       ("bayes-dpgmm|rows as drawn", functools.partial(sbc_dpgmm, scale_rows=False), 40),
+       ("arhmm", sbc_arhmm, 60), ("arhmm|known globals", sbc_arhmm_known_globals, 60),
        ("slds", sbc_slds, 60), ("slds|known globals", sbc_slds_known_globals, 60), ("activity", sbc_activity, 120),
        ("activity-steps", sbc_activity_steps, 120), ("activity-hsmm", sbc_activity_hsmm, 120),
        ("activity-hsmm|overlapping regimes", functools.partial(sbc_activity_hsmm, mean_precision=1.0), 120),
@@ -643,8 +646,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("calibration-out"))
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override a preset value for the coverage fits (logged with each fit; an --out holding fits of "
-                         "other values is refused)")
+                    help="override a preset value for the coverage fits (logged with each fit; an --out holding "
+                         "fits of other values is refused)")
     ap.add_argument("--tuning", action="store_true",
                     help="score the tuning seeds instead (for choosing defaults; never reported)")
     args = ap.parse_args(argv)
