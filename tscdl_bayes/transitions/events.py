@@ -81,13 +81,10 @@ def _gap_groups(times: np.ndarray, gap: float) -> list[np.ndarray]:
 
 def _p_no_shared_draw(n_a: int, n_b: int, n_draws: int) -> float:
     """The chance that two events held by n_a and n_b of n_draws draws, independently of each other, share no
-    draw: C(n_draws - n_a, n_b) / C(n_draws, n_b) (hypergeometric), in log space."""
-    from scipy.special import gammaln
+    draw (hypergeometric: no draw of b among the n_a of a)."""
+    from scipy.stats import hypergeom
 
-    if n_a + n_b > n_draws:
-        return 0.0
-    lc = lambda n, k: gammaln(n + 1) - gammaln(k + 1) - gammaln(n - k + 1)  # noqa: E731
-    return float(np.exp(lc(n_draws - n_a, n_b) - lc(n_draws, n_b)))
+    return float(hypergeom(n_draws, n_a, n_b).pmf(0))
 
 
 def _merge_exclusive(groups: list[np.ndarray], draws: np.ndarray, n_draws: int, level: float) -> list[np.ndarray]:
