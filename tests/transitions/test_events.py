@@ -136,3 +136,24 @@ def test_exclusive_keeps_a_minority_event_that_could_be_exclusive_by_chance():
     # one draw of five puts its change at 5, the others near 40: no shared draw, but that is likely by chance
     evs = group_events([5, 40, 41, 40, 39], [4, 0, 1, 2, 3], n_draws=5, method="exclusive")
     assert len(evs) == 2 and evs[0].p == pytest.approx(0.2)
+
+
+def test_exclusive_merges_across_groups_of_one_or_two_draws():
+    # every draw has the change once: 45 draws near 100, 50 near 150, and five draws far off in between, in groups
+    # of one to three. Each small group could be exclusive of its neighbour by chance, so judged pair by pair they
+    # keep the two large groups apart (0.45 and 0.50, neither above half); judged as one run they are one change
+    times = np.concatenate([np.full(45, 100), np.full(3, 115), np.full(2, 125), np.full(50, 150), np.full(100, 300)])
+    draws = np.concatenate([np.arange(100), np.arange(100)])
+    evs = group_events(times, draws, n_draws=100, method="exclusive")
+    assert [round(e.p, 2) for e in evs] == [1.0, 1.0]
+    assert evs[0].lo == 100 and evs[0].hi == 150 and evs[1].median == 300
+
+
+def test_a_time_stays_in_the_event_of_its_own_group():
+    # one contiguous group (no gap over 3 frames) from 100 to 130 that 60 draws have once each, and 2 draws at 135:
+    # the group's late times are nearer the small group's centre than their own, but they are the large event's
+    times = np.concatenate([100 + np.arange(60) // 2, [135, 135]])
+    draws = np.concatenate([np.arange(60), [60, 61]])
+    evs = group_events(times, draws, n_draws=100, method="kmeans")
+    assert [round(e.p, 2) for e in evs] == [0.6, 0.02]
+    assert evs[0].times.max() == 129

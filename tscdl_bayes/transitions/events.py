@@ -10,13 +10,16 @@ boundary still counts once.
 Grouping: ``kmeans`` (the default) first splits the sorted pooled times wherever consecutive times are more than
 ``gap`` frames apart (so an event that only a few draws have keeps its own, small P(exists)), then splits each
 group further by 1-d k-means (quantile start, deterministic) into m events, m = the median number of the group's
-times per draw that has any; ``dpgmm`` clusters the pooled times by a DP-GMM with concentration alpha4
-(Algorithm 1, step 21, as the paper does for the jackknife). ``exclusive`` is ``kmeans`` after one more step:
-neighbouring gap groups that no draw has times in both of are merged when so complete an exclusion is unlikely
-for independent events (the hypergeometric chance of no shared draw below :data:`EXCLUSIVE_LEVEL`). Draws that put
-one change either here or some frames further on, never both, describe one change whose time is uncertain; split
-at the gaps, it becomes several events of which none may reach P(exists) 0.5 although nearly every draw has it (a
-model with one number of steps shared by all demos spreads a weak step boundary so).
+times per draw that has any; a time joins the nearest event of its own group. ``dpgmm`` clusters the pooled times
+by a DP-GMM with concentration alpha4 (Algorithm 1, step 21, as the paper does for the jackknife). ``exclusive`` is
+``kmeans`` after one more step: each run of neighbouring gap groups in which no draw has times in two groups is
+merged when so complete an exclusion is unlikely for independent events (the chance that independent events of
+those sizes share no draw, a product of hypergeometric terms, below :data:`EXCLUSIVE_LEVEL`). Draws that put one
+change either here or some frames further on, never both, describe one change whose time is uncertain; split at
+the gaps, it becomes several events of which none may reach P(exists) 0.5 although nearly every draw has it (a
+model with one number of steps shared by all demos spreads a weak step boundary so). The run is judged as a whole
+because a few draws that put the change far off form groups of one or two draws, which on their own could be
+exclusive by chance, and would otherwise keep the large groups on either side of them apart.
 """
 
 from __future__ import annotations
@@ -87,24 +90,52 @@ def _p_no_shared_draw(n_a: int, n_b: int, n_draws: int) -> float:
     return float(hypergeom(n_draws, n_a, n_b).pmf(0))
 
 
+def _p_all_disjoint(sizes: list[int], n_draws: int) -> float:
+    """The chance that events held by ``sizes`` of n_draws draws, independently of each other, share no draw at
+    all: the product of each one missing the union of those before it (the same for any order)."""
+    p, held = 1.0, 0
+    for n in sizes:
+        p *= _p_no_shared_draw(held, n, n_draws)
+        held += n
+    return p
+
+
 def _merge_exclusive(groups: list[np.ndarray], draws: np.ndarray, n_draws: int, level: float) -> list[np.ndarray]:
-    """Merge neighbouring groups (in time order) whose draws are disjoint, when the chance of that for
-    independent events is below ``level`` (module docstring)."""
+    """Merge each run of neighbouring groups (in time order) in which no draw has times in two groups, when the
+    chance of so complete an exclusion for independent events is below ``level`` (module docstring).
+
+    The run, not each pair, is judged: groups held by one or two draws (a draw that put the change far off)
+    would otherwise stand between the large groups of one spread-out change and keep them apart."""
     out: list[np.ndarray] = []
+    run: list[np.ndarray] = []
+    held: set[int] = set()
+
+    def close() -> None:
+        sizes = [len(np.unique(draws[g])) for g in run]
+        if len(run) > 1 and _p_all_disjoint(sizes, n_draws) < level:
+            out.append(np.concatenate(run))
+        else:
+            out.extend(run)
+
     for g in groups:
-        if out:
-            a, b = np.unique(draws[out[-1]]), np.unique(draws[g])
-            if not np.intersect1d(a, b).size and _p_no_shared_draw(len(a), len(b), n_draws) < level:
-                out[-1] = np.concatenate([out[-1], g])
-                continue
-        out.append(g)
+        d = set(np.unique(draws[g]).tolist())
+        if run and held.isdisjoint(d):
+            run.append(g)
+            held |= d
+            continue
+        if run:
+            close()
+        run, held = [g], d
+    if run:
+        close()
     return out
 
 
-def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int, gap: float,
-             n_draws: int = 0) -> np.ndarray:
+def _grouped_centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, seed: int, gap: float,
+                     n_draws: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(row indices, event centres) per group of times; each time belongs to an event of its own group."""
     if method in ("kmeans", "exclusive"):
-        centres = []
+        out = []
         groups = _gap_groups(times, gap)
         if method == "exclusive":
             groups = _merge_exclusive(groups, draws, max(n_draws, int(draws.max()) + 1), EXCLUSIVE_LEVEL)
@@ -113,8 +144,8 @@ def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, se
             counts = counts[counts > 0]
             m = max(1, int(np.round(np.median(counts))))
             m = min(m, len(np.unique(times[idx])))
-            centres.extend(_kmeans_1d(times[idx].astype(float), m).tolist())
-        return np.unique(np.round(centres, 6))
+            out.append((idx, _kmeans_1d(times[idx].astype(float), m)))
+        return out
     if method == "dpgmm":
         counts = np.bincount(draws)
         trunc = int(min(len(times), max(2, 2 * counts.max() + 1)))
@@ -125,7 +156,7 @@ def _centres(times: np.ndarray, draws: np.ndarray, method: str, alpha: float, se
         settings = DPGMMSettings(truncation=trunc, alpha=alpha, covariance_type="full", dof_extra=2.0,
                                  cov_prior_scale=scale)
         lab, _, _ = fit_dpgmm(times[:, None].astype(float), settings, seed)
-        return np.unique([times[lab == k].mean() for k in np.unique(lab)])
+        return [(np.arange(len(times)), np.unique([times[lab == k].mean() for k in np.unique(lab)]))]
     raise OptionError("event_method", method, "one of kmeans, exclusive, dpgmm")
 
 
@@ -145,30 +176,30 @@ def group_events(
     draws = np.asarray(draws, dtype=int)
     if len(times) == 0:
         return []
-    centres = _centres(times, draws, method, alpha, seed, gap, n_draws)
-    nearest = np.argmin(np.abs(times[:, None] - centres[None, :]), axis=1)
     events = []
-    for k, c in enumerate(centres):
-        rows = np.flatnonzero(nearest == k)
-        if len(rows) == 0:
-            continue
-        # one time per draw: the one nearest the centre
-        order = rows[np.lexsort((np.abs(times[rows] - c), draws[rows]))]
-        _, first = np.unique(draws[order], return_index=True)
-        chosen = order[first]
-        t = times[chosen]
-        lo, hi = credible_interval(t, mass)
-        events.append(
-            Event(
-                times=t,
-                draws=draws[chosen],
-                index=chosen,
-                p=len(chosen) / max(n_draws, 1),
-                mean=float(t.mean()),
-                median=float(np.quantile(t, 0.5, method="inverted_cdf")),
-                sd=float(t.std(ddof=1)) if len(t) > 1 else 0.0,
-                lo=lo,
-                hi=hi,
+    for group, centres in _grouped_centres(times, draws, method, alpha, seed, gap, n_draws):
+        nearest = np.argmin(np.abs(times[group][:, None] - centres[None, :]), axis=1)
+        for k, c in enumerate(centres):
+            rows = group[nearest == k]
+            if len(rows) == 0:
+                continue
+            # one time per draw: the one nearest the centre
+            order = rows[np.lexsort((np.abs(times[rows] - c), draws[rows]))]
+            _, first = np.unique(draws[order], return_index=True)
+            chosen = order[first]
+            t = times[chosen]
+            lo, hi = credible_interval(t, mass)
+            events.append(
+                Event(
+                    times=t,
+                    draws=draws[chosen],
+                    index=chosen,
+                    p=len(chosen) / max(n_draws, 1),
+                    mean=float(t.mean()),
+                    median=float(np.quantile(t, 0.5, method="inverted_cdf")),
+                    sd=float(t.std(ddof=1)) if len(t) > 1 else 0.0,
+                    lo=lo,
+                    hi=hi,
+                )
             )
-        )
     return sorted(events, key=lambda e: e.mean)
