@@ -108,8 +108,8 @@ class Segmenter(Parameterised):
     n_draws : joint posterior draws of the regime paths (1 for a point estimate)
     interval : mass of the credible intervals of transition times (0.9 = 90%)
     min_p : Bayesian transitions with P(exists) below this are not reported
-    event_method : how draws' times are grouped into events ("kmeans"; "exclusive", which also merges neighbouring
-        groups that no draw has both of; or "dpgmm"; see transitions/events.py)
+    event_method : how draws' times are grouped into events ("kmeans"; "exclusive", which also merges runs of
+        neighbouring groups in which no draw has two; or "dpgmm"; see transitions/events.py)
     min_gap : change points of one draw closer than this many frames are one transition (the last of them);
         0 keeps the paper's raw rule (see transitions/candidates.py)
     fit_draws : the transition-state mixture is fitted on the candidates of this many evenly spaced draws (0: all)

@@ -35,7 +35,7 @@ __all__ = ["Event", "group_events", "credible_interval"]
 
 #: smallest prior sd (frames) of an event's time in the ``dpgmm`` grouping
 MIN_EVENT_SD = 1.0
-#: ``exclusive`` grouping: neighbouring groups with no shared draw merge when that chance is below this level
+#: ``exclusive`` grouping: a run of neighbouring groups with no shared draw merges when that chance is below this level
 EXCLUSIVE_LEVEL = 0.01
 
 
