@@ -108,24 +108,25 @@ def _merge_exclusive(groups: list[np.ndarray], draws: np.ndarray, n_draws: int, 
     would otherwise stand between the large groups of one spread-out change and keep them apart."""
     out: list[np.ndarray] = []
     run: list[np.ndarray] = []
+    sizes: list[int] = []
     held: set[int] = set()
 
     def close() -> None:
-        sizes = [len(np.unique(draws[g])) for g in run]
         if len(run) > 1 and _p_all_disjoint(sizes, n_draws) < level:
             out.append(np.concatenate(run))
         else:
             out.extend(run)
 
     for g in groups:
-        d = set(np.unique(draws[g]).tolist())
+        d = set(draws[g].tolist())
         if run and held.isdisjoint(d):
             run.append(g)
+            sizes.append(len(d))
             held |= d
             continue
         if run:
             close()
-        run, held = [g], d
+        run, sizes, held = [g], [len(d)], d
     if run:
         close()
     return out
