@@ -5,8 +5,11 @@ same commit, and say why in its message::
 
     make golden        # = TSCDL_REGEN_GOLDEN=1 python -m pytest tests/test_golden.py -q
 
-Frames and clusters must match exactly; p_exists and the interval bounds within a small tolerance (SVI's
-floating-point sums may differ in the last bits between thread counts).
+Clusters must match exactly, and frames too, except where the stored posterior is split about evenly between two
+neighbouring frames (its mean within 0.1 of their midpoint): there one draw decides the reported frame, and SVI's
+floating-point sums differ in the last bits between machines and thread counts (stop 26: a fresh machine moved
+``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.497 against 9.503, every other figure within 0.01). p_exists
+and the interval bounds within a small tolerance.
 """
 
 from __future__ import annotations
@@ -47,8 +50,13 @@ def test_transitions_match_the_stored_outputs(model):
     assert path.exists(), f"no stored outputs for {model}; run 'make golden' and commit tests/golden/{model}.csv"
     want = pd.read_csv(path)
     assert list(got.columns) == list(want.columns)
-    assert got[["demo", "frame", "cluster"]].astype(str).values.tolist() == \
-        want[["demo", "frame", "cluster"]].astype(str).values.tolist()
+    assert got[["demo", "cluster"]].astype(str).values.tolist() == want[["demo", "cluster"]].astype(str).values.tolist()
+    moved = got["frame"].to_numpy(int) != want["frame"].to_numpy(int)
+    if "t_mean" in want:
+        lo, hi = np.minimum(got["frame"], want["frame"]), np.maximum(got["frame"], want["frame"])
+        split = (hi - lo == 1) & (np.abs(want["t_mean"] - (lo + 0.5)) <= 0.1)
+        moved &= ~split.to_numpy(bool)
+    assert not moved.any(), f"frames differ: {got[moved].to_dict('records')} against {want[moved].to_dict('records')}"
     for col in ("p_exists", "t_mean", "t_lo", "t_hi"):
         if col in want:
             np.testing.assert_allclose(got[col].to_numpy(float), want[col].to_numpy(float), atol=0.02, rtol=0,
