@@ -330,10 +330,9 @@ class BayesDPGMM(ChangepointModel):
         self._check()
         start = time.perf_counter()
         win, X = self._rows(space)
-        d = X.shape[1]
+        N, d = X.shape
         self.scaler_ = ColumnScaler.fit(X) if self.scale_rows else ColumnScaler(np.zeros(d), np.ones(d))
         Xs = self.scaler_.transform(X)
-        N, d = Xs.shape
         K = int(max(1, min(self.truncation, N)))
         self.truncation_ = K
         self.n_features_ = d
