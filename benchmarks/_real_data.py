@@ -144,8 +144,8 @@ TASKS: dict[str, Task] = {t.name: t for t in [
          3, 10.0, 10, dict(subjects=range(6, 11), sides=(0, 1), order=("ER", "TRAP", "ROW", "ABD"), seconds=15.0)),
     Task("watch-long-report", "report", "watch", "subjects 6-10, left arm, all 7 exercises in reverse, whole sets",
          3, 10.0, 10, dict(subjects=range(6, 11), sides=(0,), order=tuple(reversed(WATCH_EXERCISES)), seconds=None)),
-    # added at stop 17 for one more out-of-sample check of the shared-count model (activity-steps), before any
-    # model had been run on it: the report subjects' right arm, all 7 exercises in the original order
+    # added on 2026-12-16 (commit 6601e25) for one more out-of-sample check of the shared-count model
+    # (activity-steps), before any model had been run on it: the report subjects' right arm, all 7 exercises in the original order
     Task("watch-long-report-right", "report", "watch", "subjects 6-10, right arm, all 7 exercises, whole sets",
          3, 10.0, 10, dict(subjects=range(6, 11), sides=(1,), order=tuple(WATCH_EXERCISES), seconds=None)),
     Task("vowels-report", "report", "vowels", "speakers 5-9, test utterances, 2 per step",

@@ -204,8 +204,8 @@ def _memory_demos(x: np.ndarray):
 
 def sbc_dpgmm(rep: int, n_rows: int, n_draws: int, scale_rows: bool = True) -> float:
     """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'.
-    The fit has the preset's restarts and SVI steps (one short fit over-splits a dominant component: stop 24,
-    docs/measurements.md) and z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as
+    The fit has the preset's restarts and SVI steps (one short fit over-splits a dominant component; see
+    docs/experiments.md) and z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as
     drawn" variant) fits them in the units the priors drew them in."""
     import torch
 
@@ -625,7 +625,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--models", nargs="+", default=list(BAYESIAN),
                     help="Bayesian presets to score (default: all of them)")
-    ap.add_argument("--seeds", type=int, default=20, help="how many of HELD_OUT_SEEDS (at least 20 for the README)")
+    ap.add_argument("--seeds", type=int, default=20, help="how many of HELD_OUT_SEEDS (20 for the published tables)")
     ap.add_argument("--conditions", nargs="+", default=None)
     ap.add_argument("--demos", type=int, default=6)
     ap.add_argument("--no-jackknife", action="store_true")

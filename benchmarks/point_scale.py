@@ -7,7 +7,7 @@ child's resident high-water mark); the jackknife (N more fits) is run in full wh
 it fits in --jackknife-budget seconds, otherwise the table says how many leave-one-out fits were measured and
 labels the total as projected from their mean.
 
-Warm start (issue 11): the jackknife starts each leave-one-out fit from the full fit's mixture, mapped into the
+Warm start: the jackknife starts each leave-one-out fit from the full fit's mixture, mapped into the
 fold's standardisation (PointDPGMM._warm_mixture). ``--warm-folds K`` (default 2) also times K folds both ways in
 the same child — cold (k-means++ init, as a fresh fit) and warm — and prints their ratio (goal: warm <= 0.3x cold). The leave-one-out fits of the jackknife column are warm, as
 ``tscdl run --jackknife`` runs them; ``--cold-jackknife`` measures them cold.

@@ -17,7 +17,7 @@ and true numbers of transitions (all from :mod:`tscdl_bayes.metrics`, as ``summa
 Bayesian presets also their credible intervals (the preset's ``posterior.interval``, 90%) on real data: ``cov``, the
 share of true transitions inside the interval of the prediction matched to them (unmatched: not covered), ``cov|m``
 the same over the matched ones only, and the mean ``width`` in frames. Defaults
-are chosen on the ``tune`` tasks only; ``--split report`` (the default) runs the others, whose figures the README
+are chosen on the ``tune`` tasks only; ``--split report`` (the default) runs the others, whose figures docs/benchmarks.md
 publishes.
 
     python benchmarks/real_signals.py [--split report|tune|all] [--models activity,bayes-dpgmm] [--tasks a,b]

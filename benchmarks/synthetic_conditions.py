@@ -26,7 +26,7 @@ from tscdl_bayes.config import load_model
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.report.evaluate import evaluate
 
-#: seeds the defaults were chosen on (issue 12's diagnosis included): never reported
+#: seeds the defaults were chosen on (the calibration diagnosis included): never reported
 TUNING_SEEDS = tuple(range(0, 10))
 #: seeds no default was chosen on: the only ones the benchmarks report
 HELD_OUT_SEEDS = tuple(range(100, 200))

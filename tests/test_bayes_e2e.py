@@ -30,16 +30,17 @@ def noise_free():
 
 def test_every_true_transition_found_with_p_exists_over_half(noise_free):
     """Every true transition has a prediction with P(exists) > 0.5 within 3 frames, and F1 is at least the
-    published noise-free worst decile (0.80, README). Until stop 24 this asserted exactly 4 per demo and F1 >= 0.9;
-    a fresh environment at stop 24 (same code, same seed) gave a fit that splits each reach in two (6 per demo,
-    F1 0.80): the 400-step fit is not at its optimum (README, "the SVI step count is part of the estimator"), so
-    float-level differences between machines move it, and one seed is a draw from the published distribution."""
+    published noise-free worst decile (0.80, docs/calibration.md). Until 2026-12-17 (commit de73cb4) this asserted
+    exactly 4 per demo and F1 >= 0.9; a fresh environment then (same code, same seed) gave a fit that splits each
+    reach in two (6 per demo, F1 0.80): the 400-step fit is not at its optimum (docs/models.md, "the SVI step count
+    is a budget"), so float-level differences between machines move it, and one seed is a draw from the published
+    distribution."""
     task, _, result = noise_free
     pred = result.predicted_frames(min_p=0.5)
     scores = boundary_scores_many([task.truth[d] for d in task.demos.ids], [pred[d] for d in task.demos.ids], tol=3)
     assert scores.recall == 1.0, {d: (pred[d], task.truth[d]) for d in task.demos.ids}
     assert scores.f1 >= 0.8
-    assert all(len(pred[d]) <= 8 for d in task.demos.ids)  # not the over-segmentation of issue 9
+    assert all(len(pred[d]) <= 8 for d in task.demos.ids)  # not the over-segmentation of real recordings
 
 
 def test_probabilities_and_intervals_are_well_formed(noise_free):

@@ -7,7 +7,7 @@ same commit, and say why in its message::
 
 Clusters must match exactly, and frames too, except where the stored posterior is split about evenly between two
 neighbouring frames (its mean within 0.1 of their midpoint): there one draw decides the reported frame, and SVI's
-floating-point sums differ in the last bits between machines and thread counts (stop 26: a fresh machine moved
+floating-point sums differ in the last bits between machines and thread counts (on 2026-12-21 a fresh machine moved
 ``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.497 against 9.503, every other figure within 0.01). p_exists
 and the interval bounds within a small tolerance.
 """
