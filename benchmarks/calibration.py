@@ -70,7 +70,7 @@ def _central(times: np.ndarray, q: float) -> tuple[float, float]:
 
 def score_bayesian(seg, task) -> list[dict]:
     """One record per true transition: matched or not, the matched posterior's intervals, median and F1 inputs."""
-    from tscdl_bayes.metrics import _matching  # the matching every interval score uses
+    from tscdl_bayes.metrics import match_boundaries  # the matching every interval score uses
     from tscdl_bayes.metrics import boundary_scores_many, pit_coverage
 
     res = seg.result_
@@ -84,7 +84,7 @@ def score_bayesian(seg, task) -> list[dict]:
         truth = np.asarray(task.truth[d], dtype=int)
         idx = by_demo.get(d, [])
         pred = np.array([res.transitions[j].frame for j in idx], dtype=int)
-        match = dict(_matching(truth, pred, TOL))
+        match = dict(match_boundaries(truth, pred, TOL))
         for i, T in enumerate(truth):
             rec = {"demo": d, "truth": int(T), "matched": i in match}
             if i in match:
@@ -107,14 +107,14 @@ def score_jackknife(res, task) -> list[dict]:
     """The point estimate's jackknife windows on the same true transitions (mean +- z_q sd, Gaussian)."""
     from scipy.stats import norm
 
-    from tscdl_bayes.metrics import _matching
+    from tscdl_bayes.metrics import match_boundaries
 
     rows = []
     for d in res.demo_ids:
         truth = np.asarray(task.truth[d], dtype=int)
         ts = [t for t in res.transitions_for(d, 0.0) if np.isfinite(t.jk_mean)]
         pred = np.array([t.frame for t in ts], dtype=int)
-        match = dict(_matching(truth, pred, TOL))
+        match = dict(match_boundaries(truth, pred, TOL))
         for i, T in enumerate(truth):
             rec = {"demo": d, "truth": int(T), "matched": i in match}
             if i in match:

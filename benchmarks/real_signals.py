@@ -112,14 +112,18 @@ def run_preset(name, demos, seed=0, overrides=None):
 
 
 def score(demos, preds, tol, intervals=None):
-    """Boundary F1, frame NMI and counts; with ``intervals`` (lo, hi per demo, one per prediction) also the
+    """Boundary F1, frame NMI, segment covering (TCPDBench's, no tolerance), counts and the median over demos of
+    predicted / true counts; with ``intervals`` (lo, hi per demo, one per prediction) also the
     coverage of the true transitions by the matched predictions' intervals (unmatched ones not covered), the
     coverage of the matched ones alone, and the mean width (:func:`tscdl_bayes.metrics.interval_scores`)."""
     true = [d.label_boundaries() for d in demos]
     bs = metrics.boundary_scores_many(true, preds, tol)
     segs = [metrics.segments_from_transitions(p, d.n_frames).astype(str) for p, d in zip(preds, demos)]
     nmi = metrics.frame_nmi([d.labels for d in demos], segs)
-    out = {"f1": bs.f1, "nmi": nmi, "n_pred": int(sum(len(p) for p in preds)),
+    cover = metrics.covering_many(true, preds, [d.n_frames for d in demos])
+    ratios = [len(p) / len(t) for p, t in zip(preds, true) if len(t)]
+    out = {"f1": bs.f1, "nmi": nmi, "covering": cover,
+           "count_ratio": float(np.median(ratios)) if ratios else float("nan"), "n_pred": int(sum(len(p) for p in preds)),
            "n_true": int(sum(len(t) for t in true)), "coverage": float("nan"), "coverage_matched": float("nan"),
            "width": float("nan")}
     if intervals is not None:
@@ -153,7 +157,7 @@ def main(argv=None) -> int:
 
     overrides = parse_overrides(args.set)
     rows = []
-    print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'pred/true':>10s} {'s':>7s} {'cov':>5s} "
+    print(f"{'task':22s} {'method':22s} {'F1':>5s} {'NMI':>5s} {'cover':>5s} {'pred/true':>10s} {'med':>5s} {'s':>7s} {'cov':>5s} "
           f"{'cov|m':>5s} {'width':>6s}")
     iv = lambda v, w: f"{v:{w}.2f}" if np.isfinite(v) else f"{'-':>{w}s}"  # noqa: E731
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,19 +179,20 @@ def main(argv=None) -> int:
                 s = score(demos, preds, task.tol, intervals)
                 s.update(task=name, method=method, seconds=time.perf_counter() - t0)
                 rows.append(s)
-                print(f"{name:22s} {method:22s} {s['f1']:5.2f} {s['nmi']:5.2f} {s['n_pred']:5d}/{s['n_true']:<4d} "
+                print(f"{name:22s} {method:22s} {s['f1']:5.2f} {s['nmi']:5.2f} {s['covering']:5.2f} "
+                      f"{s['n_pred']:5d}/{s['n_true']:<4d} {s['count_ratio']:5.2f} "
                       f"{s['seconds']:7.1f} {iv(s['coverage'], 5)} {iv(s['coverage_matched'], 5)} "
                       f"{iv(s['width'], 6)}", flush=True)
     # the issue's bar: the best Bayesian preset vs KernelCPD told the count, per task
-    print("\nper task: method vs kernelcpd-told-count (F1, NMI; count ratio)")
+    print("\nper task: method vs kernelcpd-told-count (F1, covering; median count ratio within 0.8-1.25)")
     for name in names:
         ref = next((r for r in rows if r["task"] == name and r["method"] == "kernelcpd-told-count"), None)
         for r in (r for r in rows if r["task"] == name and r["method"] in models):
             if ref:
-                ok = r["f1"] >= ref["f1"] and r["nmi"] >= ref["nmi"] and r["n_pred"] <= 1.5 * r["n_true"] and \
-                    r["n_pred"] >= r["n_true"] / 1.5
-                print(f"  {name:22s} {r['method']:14s} F1 {r['f1']:.2f} vs {ref['f1']:.2f}, NMI {r['nmi']:.2f} vs "
-                      f"{ref['nmi']:.2f}, count x{r['n_pred'] / max(r['n_true'], 1):.2f}  {'meets' if ok else 'below'}")
+                ok = r["f1"] >= ref["f1"] and r["covering"] >= ref["covering"] and 0.8 <= r["count_ratio"] <= 1.25
+                print(f"  {name:22s} {r['method']:14s} F1 {r['f1']:.2f} vs {ref['f1']:.2f}, covering "
+                      f"{r['covering']:.2f} vs {ref['covering']:.2f}, count x{r['count_ratio']:.2f}  "
+                      f"{'meets' if ok else 'below'}")
     return 0
 
 

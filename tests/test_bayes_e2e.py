@@ -73,7 +73,7 @@ def test_intervals_are_calibrated_and_the_median_unbiased_on_a_held_out_seed():
     90% intervals cover 75-100% of the true transitions (the benchmark's target is 85-95% over 20 seeds; one seed
     varies), mean width <= 5 frames, and the posterior median is neither early nor late by more than half a frame
     on average (before the straddle term it was a frame early for about half the transitions)."""
-    from tscdl_bayes.metrics import _matching
+    from tscdl_bayes.metrics import match_boundaries
 
     n_true = n_cov = 0
     widths, errors = [], []
@@ -90,7 +90,7 @@ def test_intervals_are_calibrated_and_the_median_unbiased_on_a_held_out_seed():
         widths.append(cov.mean_width)
         for d in ids:
             frames = np.array([t.frame for t in rows[d]], dtype=int)
-            errors += [float(frames[j] - task.truth[d][i]) for i, j in _matching(task.truth[d], frames, 3)]
+            errors += [float(frames[j] - task.truth[d][i]) for i, j in match_boundaries(task.truth[d], frames, 3)]
     assert 0.75 <= n_cov / n_true <= 1.0, (n_cov, n_true)
     assert np.nanmean(widths) <= 5.0, widths
     assert abs(np.mean(errors)) <= 0.5, np.mean(errors)

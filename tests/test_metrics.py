@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from tscdl_bayes import metrics
 from tscdl_bayes.metrics import (
     boundary_scores,
     boundary_scores_many,
@@ -296,3 +297,55 @@ def test_pit_coverage_rejects_bad_input(draws, q):
 
     with pytest.raises(ValueError):
         pit_coverage(draws, 1, q)
+
+
+# -- segment covering (TCPDBench) --------------------------------------------------------------------------------
+def _covering_brute_force(true, pred, n):
+    """C(S, G) from per-frame segment ids and set operations, independent of the module's interval arithmetic."""
+    g = metrics.segments_from_transitions(true, n)
+    s = metrics.segments_from_transitions(pred, n)
+    total = 0.0
+    for a in np.unique(g):
+        A = set(np.flatnonzero(g == a))
+        total += len(A) * max(len(A & set(np.flatnonzero(s == b))) / len(A | set(np.flatnonzero(s == b)))
+                              for b in np.unique(s))
+    return total / n
+
+
+def test_covering_by_hand():
+    # truth: [0..4] [5..9]; prediction: [0..2] [3..9] -> (5 * 3/5 + 5 * 5/7) / 10
+    assert metrics.covering([4], [2], 10) == pytest.approx((5 * 3 / 5 + 5 * 5 / 7) / 10)
+    assert metrics.covering([4], [4], 10) == 1.0
+    assert metrics.covering([], [], 7) == 1.0
+    # no prediction: one segment of 10 frames covers each half with Jaccard 1/2
+    assert metrics.covering([4], [], 10) == pytest.approx(0.5)
+
+
+def test_covering_penalises_over_and_under_segmentation():
+    n, true = 60, [19, 39]
+    assert metrics.covering(true, list(range(4, 59, 5)), n) < 0.5  # cut every 5 frames
+    assert metrics.covering(true, [], n) < 0.5
+    assert metrics.covering(true, [18, 40], n) > 0.9
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_covering_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 40))
+    true = rng.choice(n - 1, size=int(rng.integers(0, 5)), replace=False)
+    pred = rng.choice(n, size=int(rng.integers(0, 6)), replace=False)  # may hold the last frame, which cuts nothing
+    assert metrics.covering(true, pred, n) == pytest.approx(_covering_brute_force(true, pred, n))
+
+
+def test_covering_many_weights_frames():
+    one = metrics.covering([4], [2], 10)
+    assert metrics.covering_many([[4], [9]], [[2], [9]], [10, 30]) == pytest.approx((one * 10 + 30) / 40)
+
+
+def test_covering_validates():
+    with pytest.raises(ValueError, match="outside"):
+        metrics.covering([12], [], 10)
+    with pytest.raises(ValueError, match="positive integer"):
+        metrics.covering([], [], 0)
+    with pytest.raises(ValueError, match="one entry per demo"):
+        metrics.covering_many([[1]], [], [5])

@@ -1,7 +1,7 @@
 """Score a SegmentationResult against manual labels (or known true transitions): what summary.json reports.
 
-Per demo and overall: boundary precision/recall/F1 within +-tol frames; per-frame NMI, ARI and Hungarian accuracy
-of the segments the transitions imply; the paper's transition-state NMI and silhouette; and for a Bayesian result
+Per demo and overall: boundary precision/recall/F1 within +-tol frames; the segment covering of TCPDBench (no
+tolerance); per-frame NMI, ARI and Hungarian accuracy of the segments the transitions imply; the paper's transition-state NMI and silhouette; and for a Bayesian result
 the coverage and width of the credible intervals of the transition times (metrics.py defines each).
 """
 
@@ -39,6 +39,12 @@ def _safe(fn, *args) -> float:
     return value
 
 
+def _median_count_ratio(entries: list[dict]) -> float:
+    """Median over demos of predicted / true transition counts (NaN when no demo has a true transition)."""
+    ratios = [e["n_predicted"] / e["n_true"] for e in entries if e["n_true"] > 0]
+    return float(np.median(ratios)) if ratios else float("nan")
+
+
 def evaluate(
     result: SegmentationResult,
     demos: DemoSet,
@@ -62,7 +68,8 @@ def evaluate(
         rows = result.transitions_for(d, min_p)
         pred = np.array([t.frame for t in rows], dtype=int)
         p, r, f = metrics.boundary_scores(true[d], pred, tol)
-        entry = {"n_true": int(len(true[d])), "n_predicted": int(len(pred)), "precision": p, "recall": r, "f1": f}
+        entry = {"n_true": int(len(true[d])), "n_predicted": int(len(pred)), "precision": p, "recall": r, "f1": f,
+                 "covering": metrics.covering(true[d], pred, demo.n_frames)}
         if demo.is_labelled:
             seg = metrics.segments_from_transitions(pred, demo.n_frames).astype(str)
             entry["frame_nmi"] = _safe(metrics.frame_nmi, demo.labels, seg)
@@ -83,6 +90,9 @@ def evaluate(
         "boundary_precision": p,
         "boundary_recall": r,
         "boundary_f1": f,
+        "covering": metrics.covering_many([true[d] for d in ids], [pred_all[d] for d in ids],
+                                          [demos[d].n_frames for d in ids]),
+        "median_count_ratio": _median_count_ratio([per_demo[d] for d in ids]),
         "mean_abs_count_error": float(np.mean([abs(per_demo[d]["n_predicted"] - per_demo[d]["n_true"]) for d in ids])),
     }
     if frame_true:
@@ -121,6 +131,8 @@ def format_metrics(scores: dict[str, Any]) -> str:
     o = scores["overall"]
     parts = [f"boundary F1 {o['boundary_f1']:.3f} (P {o['boundary_precision']:.2f}, R {o['boundary_recall']:.2f}, "
              f"+-{o['tolerance']:g} frames)"]
+    if "covering" in o:
+        parts.append(f"covering {o['covering']:.3f}")
     for key, label in (("frame_nmi", "frame NMI"), ("transition_state_nmi", "TS-NMI"), ("silhouette", "silhouette")):
         if key in o and not math.isnan(o[key]):
             parts.append(f"{label} {o[key]:.3f}")
