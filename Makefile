@@ -48,7 +48,15 @@ $(BENCH_STAMP): pyproject.toml | $(STAMP)
 	$(PY) -m pip install --quiet --no-deps "aeon==1.6.0" "seglearn==1.2.5"
 	touch $(BENCH_STAMP)
 
-bench: $(STAMP) $(BENCH_STAMP)
+# claspy 0.2.8 pins numpy < 2.3, scipy < 1.16 and scikit-learn < 1.8 (and needs numba): it gets an environment of its
+# own, which benchmarks/_claspy_peer.py runs in on the same demos as every other method
+CLASPY_PY := .venv-claspy/bin/python
+
+$(CLASPY_PY):
+	$(PYTHON) -m venv .venv-claspy
+	$(CLASPY_PY) -m pip install --quiet "claspy==0.2.8"
+
+bench: $(STAMP) $(BENCH_STAMP) $(CLASPY_PY)
 	for f in benchmarks/[a-z]*.py; do $(PY) $$f || exit 1; done
 
 clean:

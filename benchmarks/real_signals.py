@@ -10,10 +10,12 @@ that folder's kinematics:
   labels), one fit per demo;
 - ruptures ``KernelCPD(kernel="rbf")`` **told the true number of transitions** of each demo: an upper reference;
 - hmmlearn ``GaussianHMM`` (diagonal covariances) fitted on all demos of the task, told the number of distinct
-  steps; its Viterbi path's changes are its transitions.
+  steps; its Viterbi path's changes are its transitions;
+- claspy's ``BinaryClaSPSegmentation`` (count-free; ``benchmarks/_claspy_peer.py``, in the environment of its own
+  that ``make bench`` builds), one fit per demo.
 
-Per method: boundary F1 within +-tol frames (0.3 s at 10 Hz), frame NMI of the implied segments, and the predicted
-and true numbers of transitions (all from :mod:`tscdl_bayes.metrics`, as ``summary.json`` computes them). For the
+Per method: boundary F1 within +-tol frames (0.3 s at 10 Hz), frame NMI of the implied segments, segment covering,
+the predicted and true numbers of transitions and the median over demos of their ratio (all from :mod:`tscdl_bayes.metrics`, as ``summary.json`` computes them). For the
 Bayesian presets also their credible intervals (the preset's ``posterior.interval``, 90%) on real data: ``cov``, the
 share of true transitions inside the interval of the prediction matched to them (unmatched: not covered), ``cov|m``
 the same over the matched ones only, and the mean ``width`` in frames. Defaults
@@ -27,6 +29,7 @@ publishes.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -89,7 +92,25 @@ def gaussian_hmm(demos, task, seed=0):
     return out
 
 
-PEERS = {"pelt-rbf": pelt, "kernelcpd-told-count": kernel_told, "gaussian-hmm": gaussian_hmm}
+CLASPY_PYTHON = Path(__file__).resolve().parents[1] / ".venv-claspy" / "bin" / "python"
+
+
+def clasp(demos, task):
+    """claspy's BinaryClaSPSegmentation (count-free), run in its own environment (``make bench`` builds it)."""
+    import json
+    import subprocess
+
+    if not CLASPY_PYTHON.exists():
+        raise RuntimeError(f"{CLASPY_PYTHON} is missing; run 'make bench' (claspy needs an environment of its own)")
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = Path(tmp) / "demos.npz", Path(tmp) / "cps.json"
+        np.savez(src, **{f"demo{i}": x for i, x in enumerate(_standardised(demos))})
+        subprocess.run([str(CLASPY_PYTHON), str(Path(__file__).with_name("_claspy_peer.py")), str(src), str(dst)],
+                       check=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+        return [np.asarray(c, dtype=int) for c in json.loads(dst.read_text())]
+
+
+PEERS = {"pelt-rbf": pelt, "kernelcpd-told-count": kernel_told, "gaussian-hmm": gaussian_hmm, "claspy": clasp}
 
 
 def run_preset(name, demos, seed=0, overrides=None):
