@@ -49,7 +49,7 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
     parts = _watch_demos(subjects=range(1, 11), sides=(0, 1), order=tuple(WATCH_EXERCISES), seconds=None,
                          rate_hz=10.0)
     x = np.concatenate([d.kinematics for d in parts])
-    from tscdl_bayes.context import context_width
+    from tscdl_bayes.changepoints.activity.context import context_width
 
     # one context width for every T (the one the preset reads off the whole recording), so that the block edges
     # per frame do not change with T

@@ -204,8 +204,8 @@ def _memory_demos(x: np.ndarray):
 
 def sbc_dpgmm(rep: int, n_rows: int, n_draws: int, scale_rows: bool = True) -> float:
     """One SBC replicate of bayes-dpgmm (window 1): rank of the true first change among the posterior draws'.
-    The fit has the preset's restarts and SVI steps (one short fit over-splits a dominant component: stop 24,
-    docs/measurements.md) and z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as
+    The fit has the preset's restarts and SVI steps (one short fit over-splits a dominant component: measured
+    2026-12-17, docs/measurements.md, "bayes-dpgmm's SBC") and z-scores its rows as the preset does, or with ``scale_rows=False`` (the "rows as
     drawn" variant) fits them in the units the priors drew them in."""
     import torch
 
@@ -402,7 +402,7 @@ def sbc_activity(rep: int, n_frames: int, n_draws: int) -> float:
     nothing is counted twice). The pieces the model would estimate from data (the grids, the between-segment
     variance, the minimum duration; a block of one frame) are set to the prior's, and the recursion prunes as the
     preset does, so the test is of the recursion the model ships and of its draws."""
-    from tscdl_bayes.changepoints.segments import _SHAPES, ContextSegments
+    from tscdl_bayes.changepoints.activity.segments import _SHAPES, ContextSegments
     from tscdl_bayes.inference.partition import partition_posterior, partition_sample
 
     rng = np.random.default_rng([15, rep])
@@ -443,15 +443,15 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
     to the prior's, as in :func:`sbc_activity`; the recursions prune as the preset does. The rank is that of the first
     demo's first change among draws of (S, a) from the pooled posterior, then of its segmentation given them. With
     the preset's ``drift`` g > 0 each segment's mean also drifts across it, beta ~ N(0, g^2) per dimension times
-    u(t) = (t - t_mid) / n, as in ``ContextSegments._segment_table``."""
-    from tscdl_bayes.changepoints.segments import _BALANCES, ContextSegments
+    u(t) = (t - t_mid) / n, as in ``SharedSteps._segment_table``."""
+    from tscdl_bayes.changepoints.activity.shared_steps import _BALANCES, SharedSteps
     from tscdl_bayes.config import load_model
     from tscdl_bayes.inference.partition import counted_partition, counted_sample, partition_posterior
 
     rng = np.random.default_rng([16, rep])
     p, D, n_demos, s_max = 2, 5, 3, 6
     g = float(load_model("activity-steps").changepoint_params.get("drift", 0.0))
-    m = ContextSegments(block=1, drift=g, random_state=rep)
+    m = SharedSteps(block=1, drift=g, random_state=rep)
     m.width_, m.power_, m.duration_ = 4, 1.0, D
     m.between_ = np.full(p, 4.0)
     S = int(rng.integers(1, s_max + 1))
@@ -488,7 +488,7 @@ def sbc_activity_steps(rep: int, n_frames: int, n_draws: int) -> float:
 def _hsmm_replicate(rep: int, n_frames: int, mean_precision: float | None):
     """An ``activity-hsmm`` model set to the SBC's K = 3, D = 5, power 1 (and the regime means' prior precision),
     its globals drawn from its priors, one demo of statistics and its regime path (see :func:`sbc_activity_hsmm`)."""
-    from tscdl_bayes.changepoints.activity import ActivityHSMM
+    from tscdl_bayes.changepoints.activity.hsmm import ActivityHSMM
     from tscdl_bayes.inference.conjugate import nw_sample
 
     rng = np.random.default_rng([18, rep])

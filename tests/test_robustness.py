@@ -46,7 +46,7 @@ def _arhmm():
 
 
 def _activity():
-    from tscdl_bayes.changepoints.segments import ContextSegments
+    from tscdl_bayes.changepoints.activity.segments import ContextSegments
     from tscdl_bayes.segmenter import Segmenter
 
     return Segmenter(changepoints=ContextSegments(), n_draws=4, rho=0.0, min_gap=3, progress=False)

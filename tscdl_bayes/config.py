@@ -41,8 +41,9 @@ CHANGEPOINT_MODELS = {
     "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
     "arhmm": "tscdl_bayes.changepoints.arhmm:ARHMM",
     "slds": "tscdl_bayes.changepoints.slds.model:SLDS",
-    "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
-    "activity-hsmm": "tscdl_bayes.changepoints.activity:ActivityHSMM",
+    "segments": "tscdl_bayes.changepoints.activity.segments:ContextSegments",
+    "activity-steps": "tscdl_bayes.changepoints.activity.shared_steps:SharedSteps",
+    "activity-hsmm": "tscdl_bayes.changepoints.activity.hsmm:ActivityHSMM",
 }
 #: [transitions] clusterer = ... -> class
 CLUSTERERS = {

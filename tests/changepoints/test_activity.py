@@ -7,10 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tscdl_bayes.changepoints.activity import ActivityHSMM
-from tscdl_bayes.changepoints.segments import ContextSegments
+from tscdl_bayes.changepoints.activity.context import context_features, dominant_period
+from tscdl_bayes.changepoints.activity.hsmm import ActivityHSMM
+from tscdl_bayes.changepoints.activity.segments import ContextSegments
+from tscdl_bayes.changepoints.activity.shared_steps import SharedSteps
 from tscdl_bayes.config import load_model
-from tscdl_bayes.context import context_features, dominant_period
 from tscdl_bayes.data.demo import DemoSet, Demonstration
 from tscdl_bayes.data.load import load_demos
 from tscdl_bayes.metrics import boundary_scores_many
@@ -121,7 +122,7 @@ def test_gibbs_sampler_recovers_the_activities_and_keeps_draws_joint_and_reprodu
 
 
 def test_split_rhat_flags_a_chain_that_drifts():
-    from tscdl_bayes.changepoints.activity import _split_rhat
+    from tscdl_bayes.changepoints.activity.hsmm_gibbs import _split_rhat
 
     rng = np.random.default_rng(0)
     assert _split_rhat(rng.normal(size=400)) < 1.05
@@ -219,12 +220,12 @@ def test_real_recording_fixture_count_within_twice_the_truth(preset):
 
 
 def test_shared_steps_recover_the_count_and_draw_one_count_per_draw():
-    """steps = "shared": one number of segments for all demos, with a posterior (module docstring of
-    changepoints.segments): it finds the three activities of every demo; every draw has one count for every demo,
+    """SharedSteps: one number of segments for all demos, with a posterior (module docstring of
+    changepoints.activity.shared_steps): it finds the three activities of every demo; every draw has one count for every demo,
     the count the joint global draw of the same index exports; same seed, same draws."""
     demos = periodic_task(n_demos=4, seed=1)
     space = build_states(demos, "K")
-    shared = ContextSegments(random_state=0, steps="shared").fit(space)
+    shared = SharedSteps(random_state=0).fit(space)
     assert max(shared.diagnostics_["steps_posterior"], key=shared.diagnostics_["steps_posterior"].get) == 3
     true = [d.label_boundaries() for d in demos]
     ps = shared.posterior(space, n_draws=20, seed=0)
@@ -238,16 +239,19 @@ def test_shared_steps_recover_the_count_and_draw_one_count_per_draw():
         np.testing.assert_array_equal(a, b)
 
 
-def test_shared_steps_preset_loads_and_bad_steps_is_a_named_error():
-    from tscdl_bayes.errors import OptionError
+def test_shared_steps_preset_loads_and_the_per_demo_model_takes_no_shared_count():
+    """The activity-steps preset builds the shared-count model with its drift; the per-demo model has no count
+    options, and setting one is a named error."""
+    from tscdl_bayes.errors import InputError
 
     seg = load_model("activity-steps").build(random_state=0, progress=False)
-    assert seg.changepoints.steps == "shared"
-    with pytest.raises((OptionError, ValueError), match="steps"):
-        ContextSegments(steps="some").fit(build_states(periodic_task(n_demos=2), "K"))
+    assert type(seg.changepoints) is SharedSteps and seg.changepoints.drift == 1.0
+    assert type(load_model("activity").build(random_state=0, progress=False).changepoints) is ContextSegments
+    with pytest.raises(InputError, match="max_steps"):
+        load_model("activity").with_overrides({"changepoints.max_steps": 3})
 
 
-@pytest.mark.parametrize("model", [ContextSegments, ActivityHSMM])
+@pytest.mark.parametrize("model", [ContextSegments, SharedSteps, ActivityHSMM])
 def test_demos_too_short_for_the_minimum_duration_are_flagged(model):
     """On demos that hold fewer than four minimum durations (the paper's synthetic task: 45 frames, no repetition,
     so the fallback context width) the activity models say so in one line, as a UserWarning and in their

@@ -6,8 +6,9 @@
              regime marginals
 - ``slds``   a switching linear dynamical system: a latent state seen through sensor noise, moment-matched (GPB2)
              regime marginals
-- ``segments``  activities on real recordings: exact per-demo change points over context statistics
-- ``activity``  the same statistics, regimes shared by all demos in a minimum-duration semi-Markov chain
+- ``activity``  sustained activities on real recordings, over context statistics: exact per-demo change points
+             (``segments``; ``shared_steps`` with one number of steps for all demos), or regimes shared by all demos in
+             a minimum-duration semi-Markov chain (``hsmm``)
 """
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior

@@ -116,7 +116,7 @@ class RegimePosterior:
 
 class ChangepointModel(Parameterised):
     """Base class of the change-point models (``changepoints/point.py``, ``dpgmm.py``, ``arhmm/``, ``slds/``,
-    ``segments.py``, ``activity.py``).
+    ``activity/``).
 
     Subclasses take every parameter as an explicit keyword of ``__init__`` (stored under the same name, as in
     scikit-learn, so ``get_params``/``set_params``/``clone`` round-trip) and implement:

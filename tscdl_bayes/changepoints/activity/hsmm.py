@@ -1,12 +1,12 @@
 """Activity regimes: a Bayesian semi-Markov chain over context statistics, inference exact in the regimes.
 
 The paper's regimes are local linear dynamics; on real recordings an activity repeats a fast motion, and a model of
-single steps cuts every repetition into phases (the real-signal issue). This model makes a regime a *sustained
-activity*:
+single steps cuts every repetition into phases. This model makes a regime a *sustained activity*:
 
-1. **Context statistics** (:mod:`tscdl_bayes.context`): per state dimension, the moving mean, log sd and log mean
-   |step| over a centred window of ``width`` frames — by default ``context_periods`` repetition periods, read off
-   the data's autocorrelation — standardised and reduced to their principal axes (``variance`` kept).
+1. **Context statistics** (:mod:`~tscdl_bayes.changepoints.activity.context`): per state dimension, the moving
+   mean, log sd and log mean |step| over a centred window of ``width`` frames — by default ``context_periods``
+   repetition periods, read off the data's autocorrelation — standardised and reduced to their principal axes
+   (``variance`` kept).
 2. **Regimes** k = 1..K with Gaussian emissions y(t) ~ N(mu_k, Lambda_k^-1) (full covariance), Normal-Wishart priors.
 3. **A semi-Markov chain** with a minimum duration (``min_duration``, default twice the context width: a window that
    straddles two activities mixes them for one width, and must not become a regime of its own) and a geometric
@@ -29,10 +29,11 @@ same draws :meth:`global_draws` exports, for the same seed). theta_s comes from 
 - ``"gibbs"``: a blocked Gibbs chain on the fitted statistics, started from a draw of q(theta) and alternating
   z ~ p(z | y, theta) (exact FFBS on the expanded chain, all demos) with theta ~ p(theta | z, y) (conjugate: the
   Normal-Wishart posterior of the frames each regime holds, with the same tempering power; Beta(stay_a + tail
-  stays, stay_b + changes out); Dir(exit_conc + changes k -> j); Dir(init_conc / K + first regimes)), ``gibbs_burn``
-  sweeps discarded, then every ``gibbs_thin``-th kept. It targets the exact posterior over (theta, z) for the chosen
-  K, and passes the same SBC (p = 0.13 and 0.23 on two sets of 200, 0.33 over all 400), at about
-  ``gibbs_burn + S gibbs_thin`` forward-backward passes over the fitted demos.
+  stays, stay_b + changes out); Dir(exit_conc + changes k -> j); Dir(init_conc / K + first regimes);
+  :mod:`~tscdl_bayes.changepoints.activity.hsmm_gibbs`), ``gibbs_burn`` sweeps discarded, then every
+  ``gibbs_thin``-th kept. It targets the exact posterior over (theta, z) for the chosen K, and passes the same SBC
+  (p = 0.13 and 0.23 on two sets of 200, 0.33 over all 400), at about ``gibbs_burn + S gibbs_thin``
+  forward-backward passes over the fitted demos.
 
 Frame convention: regime z(t) belongs to frame t (frames 0..T-1), so a change between t and t+1 has transition state
 x(t), the last frame before the regime changes (paper Section III-A).
@@ -41,36 +42,21 @@ x(t), the last frame before the regime changes (paper Section III-A).
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
-from scipy.special import digamma, logsumexp
+from scipy.special import digamma
 
+from tscdl_bayes.changepoints.activity.context import ContextStatistics
+from tscdl_bayes.changepoints.activity.hsmm_gibbs import gibbs_globals
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.context import context_features, context_width, correlation_time, dominant_period
 from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
 )
-from tscdl_bayes.errors import DomainWarning
-from tscdl_bayes.inference.hsmm import hsmm_counts, hsmm_sample, hsmm_smoother
-from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
+from tscdl_bayes.inference.hsmm import hsmm_sample, hsmm_smoother
+from tscdl_bayes.params import Choice, Float, Int
 from tscdl_bayes.states import StateSpace
 
-__all__ = ["ActivityHSMM", "ContextStatistics"]
-
-
-def _split_rhat(x: np.ndarray) -> float:
-    """Split R-hat (Gelman et al. 2013, 11.4) of one chain's draws: its two halves as two chains; 1.0 when there are
-    fewer than 4 draws or the draws do not vary."""
-    n = len(x) // 2
-    if n < 2:
-        return 1.0
-    halves = np.stack([x[:n], x[len(x) - n:]])
-    W = halves.var(axis=1, ddof=1).mean()
-    B = n * halves.mean(axis=1).var(ddof=1)
-    if W <= 0:
-        return 1.0 if B <= 0 else float("inf")
-    return float(np.sqrt(((n - 1) / n * W + B / n) / W))
+__all__ = ["ActivityHSMM"]
 
 
 def _off_diagonal(M: np.ndarray) -> np.ndarray:
@@ -86,106 +72,6 @@ def _with_diagonal(M: np.ndarray, fill: float) -> np.ndarray:
     out = np.full(M.shape[:-2] + (K, K), fill, dtype=float)
     out[..., ~np.eye(K, dtype=bool)] = M.reshape(M.shape[:-2] + (K * (K - 1),))
     return out
-
-
-class ContextStatistics:
-    """What the activity models share: the context statistics of the states (standardised, on whitened principal
-    axes), each change placed on its frame by the single frames, and a transition described by the activity before
-    and after it. Needs ``context``, ``context_periods``, ``variance`` on the model."""
-
-    #: the keywords both activity models take (each class adds its own; ``params.specs_of`` merges them)
-    param_specs = {
-        "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
-        "variance": Float(gt=0, le=1), "power": Float(ge=0), "frame_shrinkage": Float(gt=0),
-        "frame_power": Float(ge=0), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
-    }
-
-    def _statistics(self, space: StateSpace) -> list[np.ndarray]:
-        raw = [context_features(x, self.width_) for x in space.states]
-        return [((r - self.stat_mean_) / self.stat_scale_) @ self.axes_ for r in raw]
-
-    def _fit_statistics(self, space: StateSpace) -> list[np.ndarray]:
-        self.width_ = context_width(space.states, self.context, self.context_periods)
-        self.frame_power_ = (1.0 / correlation_time(space.states) if self.frame_power <= 0
-                             else float(self.frame_power))
-        raw = np.concatenate([context_features(x, self.width_) for x in space.states])
-        self.stat_mean_ = raw.mean(0)
-        sd = raw.std(0)
-        self.stat_scale_ = np.where(sd > 1e-8, sd, 1.0)
-        z = (raw - self.stat_mean_) / self.stat_scale_
-        u, s, vt = np.linalg.svd(z - z.mean(0), full_matrices=False)
-        var = s**2 / max((s**2).sum(), 1e-300)
-        keep = int(np.searchsorted(np.cumsum(var), self.variance) + 1)
-        keep = max(1, min(keep, len(s)))
-        # whitened principal axes: unit variance on each kept axis
-        self.axes_ = vt[:keep].T / np.maximum(s[:keep] / np.sqrt(len(z)), 1e-8)
-        return self._statistics(space)
-
-    def _set_duration(self, space: StateSpace, Y: list[np.ndarray], wanted: int, knob: str | None = None) -> str | None:
-        """``duration_``: the minimum segment ``wanted``, at most half the shortest demo; returns the short-demo
-        warning (:meth:`_short_demo_warning`) or None."""
-        self.duration_ = max(1, min(int(wanted), int(min(len(y) for y in Y)) // 2 or 1))
-        return self._short_demo_warning(space, int(wanted), knob)
-
-    def _short_demo_warning(self, space: StateSpace, wanted: int, knob: str | None = None) -> str | None:
-        """One line (also issued as a :class:`~tscdl_bayes.errors.DomainWarning`) when the minimum duration leaves a
-        demo of median length room for at most three segments, or was cut to half the shortest demo; None otherwise.
-        Such demos are at or past the edge of the model's domain: steps shorter than the minimum merge (the paper's
-        synthetic task, 45 frames without repetition: about one change per demo; the test fixture's 10 s exercises,
-        100 frames against a minimum of 108: 10 of 18 changes, all 18 with ``min_widths = 2``). ``knob``: the
-        option that sets the minimum in context widths, if the model has one."""
-        D, L = int(self.duration_), int(np.median([len(x) for x in space.states]))
-        if L // max(D, 1) >= 4 and D >= wanted:
-            return None
-        if self.context > 0 or dominant_period(space.states) is not None:  # steps of a repeating motion
-            fix = "if the steps are shorter, " + (f"lower changepoints.{knob} or " if knob else "") + \
-                "set changepoints.min_duration (frames)"
-        else:  # no repetition: the context width is the fallback; short steps without repetition are not activities
-            fix = ("for short steps without repetition pick --model slds or arhmm, or set changepoints.context and "
-                   "changepoints.min_duration (frames)")
-        msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "
-               f"median demo of {L} frames holds at most {L // max(D, 1)} segments and steps shorter than {D} frames "
-               f"merge; {fix}")
-        warnings.warn(msg, DomainWarning, stacklevel=3)
-        return msg
-
-    def _refine(self, path: np.ndarray, cum: np.ndarray, rng: np.random.Generator, p_acc: np.ndarray) -> np.ndarray:
-        """Move each change of a sampled path to a frame drawn from its exact local posterior: the change k -> j
-        lies after frame tau with probability proportional to prod_{t<=tau} N_k(x_t) prod_{t>tau} N_j(x_t), tau within
-        the context width of the sampled change and between its neighbours. Adds those probabilities to
-        ``p_acc`` (P(change after t), summed over draws). ``cum``: the cumulative log-likelihoods (T + 1, K), or a
-        function (k, j, taus) -> C_k(tau) - C_j(tau) up to a constant (evaluated near the change only)."""
-        n = len(path)
-        change = np.flatnonzero(path[:-1] != path[1:])
-        if len(change) == 0:
-            return path
-        out = path.copy()
-        h = int(self.width_)
-        bounds = np.concatenate([[-1], change, [n - 1]])
-        for c_i, c in enumerate(change):
-            k, j = path[c], path[c + 1]
-            lo = max(c - h, (bounds[c_i] + c) // 2 + 1, 0)
-            hi = min(c + h, (c + bounds[c_i + 2]) // 2, n - 2)
-            taus = np.arange(lo, hi + 1)
-            # log p = sum_{t<=tau} l_k(t) + sum_{t>tau} l_j(t) = const + C_k(tau) - C_j(tau)
-            score = cum(k, j, taus) if callable(cum) else cum[taus + 1, k] - cum[taus + 1, j]
-            prob = np.exp(score - score.max())
-            prob /= prob.sum()
-            p_acc[taus] += prob
-            tau = taus[min(int((np.cumsum(prob) < rng.random()).sum()), len(taus) - 1)]
-            out[lo : tau + 1] = k
-            out[tau + 1 : hi + 2] = j
-        return out
-
-    def _around(self, Y: np.ndarray) -> np.ndarray:
-        """A transition after frame t, described by the activity before and after it: the statistics of the
-        context windows that end at t and that start at t + 1, side by side (T, 2p)."""
-        h = int(self.width_) // 2
-        n = len(Y)
-        t = np.arange(n)
-        before = Y[np.clip(t - h, 0, n - 1)]
-        after = Y[np.clip(t + 1 + h, 0, n - 1)]
-        return np.concatenate([before, after], axis=1)
 
 
 class ActivityHSMM(ContextStatistics, ChangepointModel):
@@ -210,7 +96,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     gibbs_burn, gibbs_thin : sweeps of the Gibbs chain discarded, and kept one in how many
     frame_shrinkage : added to the diagonal of each regime's single-frame covariance (standardised units)
     frame_power : power of the single-frame likelihood that places each change on its frame (0: 1 / the frames'
-        integrated autocorrelation time, :func:`~tscdl_bayes.context.correlation_time`)
+        integrated autocorrelation time, :func:`~tscdl_bayes.changepoints.activity.context.correlation_time`)
     random_state : seed of the fit
     """
 
@@ -277,7 +163,6 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         self.progress = progress
         self.random_state = random_state
 
-    # -- statistics ---------------------------------------------------------------------------------------------------
     # -- the variational fit ------------------------------------------------------------------------------------------
     def _prior(self, K: int, p: int) -> NormalWishart:
         nu = p + self.prior_dof
@@ -414,7 +299,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         whatever ``n_draws``."""
         self._check_fitted()
         if self.sampler == "gibbs":
-            return self._gibbs_globals(int(n_draws), seed)
+            return gibbs_globals(self, int(n_draws), seed)
         return [self._q_draw(np.random.default_rng(np.random.SeedSequence([0 if seed is None else int(seed), s])))
                 for s in range(int(n_draws))]
 
@@ -425,60 +310,6 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         Bm = np.stack([rng.dirichlet(row) for row in q["exit"]])
         pi = rng.dirichlet(q["init"])
         return {"mu": mu, "lam": lam, "stay": a, "exit": Bm, "init": pi}
-
-    def _gibbs_globals(self, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
-        """Blocked Gibbs over (theta, z) on the fitted statistics (module docstring); the kept thetas. The chain is
-        kept per seed (and burn, thin) and extended when more draws are asked for, so draw s does not depend on
-        ``n_draws``; a refit starts afresh."""
-        from tqdm.auto import tqdm
-
-        base = 0 if seed is None else int(seed)
-        burn, thin = int(self.gibbs_burn), int(self.gibbs_thin)
-        if not hasattr(self, "_gibbs_cache"):
-            self._gibbs_cache = {}
-        chain = self._gibbs_cache.setdefault((base, burn, thin),
-                                             {"kept": [], "changes": [], "sweeps": 0, "state": None, "rng": None})
-        need = burn + n_draws * thin
-        if chain["sweeps"] < need:
-            Y = self.stats_
-            lengths = np.array([len(y) for y in Y])
-            Bn, K, D = len(Y), self.n_regimes_, self.duration_
-            X = np.concatenate(Y)
-            prior = self._prior(K, X.shape[1])
-            if chain["state"] is None:
-                chain["rng"] = np.random.default_rng(np.random.SeedSequence([base, 2]))
-                chain["state"] = self._q_draw(chain["rng"])
-            rng, g = chain["rng"], chain["state"]
-            off = ~np.eye(K, dtype=bool)
-            bar = tqdm(total=need - chain["sweeps"], desc="Gibbs sweeps", leave=False,
-                       disable=(None if self.progress is None else not self.progress))
-            while chain["sweeps"] < need:
-                z = hsmm_sample(*self._chain_inputs(Y, [g]), D, rng)
-                R = np.eye(K)[np.concatenate([z[i, : lengths[i]] for i in range(Bn)])]
-                mu, lam = nw_sample(nw_posterior(prior, X, R, self.power_), rng)
-                stays, changes, first = hsmm_counts(z, lengths, K, D)
-                exits = changes[off].reshape(K, K - 1)
-                g = {"mu": mu, "lam": lam, "stay": rng.beta(self.stay_a + stays, self.stay_b + changes.sum(1)),
-                     "exit": np.stack([rng.dirichlet(self.exit_conc + exits[k]) for k in range(K)]),
-                     "init": rng.dirichlet(self.init_conc / K + first)}
-                chain["sweeps"] += 1
-                chain["state"] = g  # per sweep: an interrupted chain resumes from its last finished sweep
-                if chain["sweeps"] > burn and (chain["sweeps"] - burn - 1) % thin == 0:
-                    chain["kept"].append(g)
-                    chain["changes"].append(float(changes.sum()))
-                bar.update()
-            bar.close()
-        rhat = _split_rhat(np.asarray(chain["changes"][:n_draws]))
-        self.gibbs_diagnostics_ = {"sweeps": burn + n_draws * thin, "kept": n_draws, "rhat_changes": rhat}
-        if hasattr(self, "diagnostics_"):
-            self.diagnostics_["gibbs"] = dict(self.gibbs_diagnostics_)
-        if rhat > 1.1:
-            from tscdl_bayes.inference.svi import ConvergenceWarning
-
-            warnings.warn(f"activity-hsmm: the Gibbs chain may not have mixed (split R-hat of the number of changes "
-                          f"{rhat:.2f} > 1.1 over {n_draws} draws); raise changepoints.gibbs_burn or "
-                          f"changepoints.gibbs_thin", ConvergenceWarning, stacklevel=3)
-        return chain["kept"][:n_draws]
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
         """For the ArviZ export: regime means of the statistics, tail stay probability, expected dwell in frames

@@ -1,7 +1,7 @@
 """Activity segments: exact Bayesian change points per demo over context statistics (a product-partition model).
 
-Like :mod:`tscdl_bayes.changepoints.activity`, a regime is a sustained activity seen through its context
-statistics (:mod:`tscdl_bayes.context`), but each demo's activities get their own parameters: in a multi-person
+Like :mod:`~tscdl_bayes.changepoints.activity.hsmm`, a regime is a sustained activity seen through its context
+statistics (:mod:`~tscdl_bayes.changepoints.activity.context`), but each demo's activities get their own parameters: in a multi-person
 recording set the same step looks different from person to person (and two steps of one person can look alike
 across people), so regimes shared by all demos either split by person or merge neighbouring steps. Here each
 segment of a demo has its own mean of the statistics, and the steps are matched across demos afterwards by the
@@ -23,26 +23,8 @@ below ``prune`` (1e-12; the tests bound what it changes): P(a change after t | y
 joint draws ((q, r)_s, then a segmentation). Each change of a draw is then placed on its frame by the single
 frames x(t) of the two segments it separates (Gaussians of each segment's own frames; the exact local posterior of
 the split, as in ``ContextStatistics._refine``), and P(change after t) is that local posterior averaged over the
-draws.
-
-**Steps shared by the demos** (``steps = "shared"``). The paper's demonstrations are of one task, so every demo
-goes through the same number S of steps. Then, in place of the length law::
-
-    S ~ Uniform{1..S_max}                  one number of segments for all demos
-    a ~ Uniform{1, 2, 4, ..., 128}         how even a demo's segments are (``balance``; 0 = this grid)
-    lengths L_i = D + m_i | S, a           (m_1..m_S) ~ Dirichlet-multinomial(T - S D; a, ..., a)
-
-(:mod:`tscdl_bayes.inference.partition`: i.i.d. negative-binomial excess lengths of shape a conditioned on the
-demo's length, whatever its speed; a = 1 is uniform over the segmentations, a larger a makes a step cut into a long
-and a short piece less likely). P(S, a | all demos) is the product of the demos' p(y | S, a)
-(:func:`~tscdl_bayes.inference.partition.counted_partition`, over the segments the pruned recursion keeps; a demo
-whose kept segments allow no count the others allow gets its exact tables). A draw takes (S, a) from that
-posterior, then each demo's segmentation given them, exactly. One demo's weak change (two similar steps of one
-person) is then kept because the other demos have the step, and one person's extra pause cannot add a segment
-unless the others' data support one too. S_max is ``max_steps``, or 0: twice the most segments the length-law
-model's MAP gives any demo, plus four (the count prior is truncated there; above it the evidence is negligible),
-and at most what the shortest demo can hold. A demo that cannot hold the drawn S (a new, short demo in
-``tscdl segment``) gets the feasible count nearest to it.
+draws. Each demo has its own number of segments here; :mod:`~tscdl_bayes.changepoints.activity.shared_steps` gives
+all demos one number, with a posterior (the ``activity-steps`` preset).
 
 Frame convention: a change after frame t has transition state x(t) (paper Section III-A); a path's "regime" is the
 index of the segment within its demo.
@@ -54,25 +36,16 @@ import time
 
 import numpy as np
 
-from tscdl_bayes.changepoints.activity import ContextStatistics
+from tscdl_bayes.changepoints.activity.context import ContextStatistics
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.errors import OptionError
-from tscdl_bayes.inference.partition import (
-    SegmentScore,
-    counted_map,
-    counted_partition,
-    counted_sample,
-    partition_posterior,
-    partition_sample,
-)
-from tscdl_bayes.params import Choice, Float, Int
+from tscdl_bayes.inference.partition import SegmentScore, partition_posterior, partition_sample
+from tscdl_bayes.params import Float, Int
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["ContextSegments"]
 
 
 _SHAPES = (1.0, 2.0, 4.0, 8.0)  # the grid of length shapes when ``duration_shape`` = 0
-_BALANCES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)  # the grid of the shared count's balance a when ``balance`` = 0
 
 
 def _path_of(ends: np.ndarray, T: int) -> np.ndarray:
@@ -87,7 +60,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     Parameters
     ----------
-    context, context_periods, variance, power : as :class:`~tscdl_bayes.changepoints.activity.ActivityHSMM`
+    context, context_periods, variance, power : as :class:`~tscdl_bayes.changepoints.activity.hsmm.ActivityHSMM`
     min_duration : shortest segment in frames (0: ``min_widths`` context widths)
     min_widths : the default minimum duration, in context widths
     n_rates : size of the grid of mean segment lengths (geometric, from 2 min_duration to the longest demo)
@@ -96,10 +69,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
     between_floor : smallest between-segment variance of a whitened statistic
     duration_shape : the segment length is D + a negative binomial of this shape r (1: geometric); 0: a grid of
         shapes (1, 2, 4, 8) with a posterior beside the mean length's, pooled over the demos
-    steps : ``"free"`` (each demo its own number of segments, lengths from the length law) or ``"shared"`` (one
-        number of segments S for all demos, with a posterior; module docstring)
-    max_steps : the largest S of the shared count's prior (0: from the data, module docstring)
-    balance : the shared count's balance a (module docstring); 0 = a posterior over a in 1, 2, 4, ..., 128
     drift : sd g of a linear drift of the segment mean across a segment, in within-segment sds (``_segment_table``):
         a posture that drifts during one exercise set stays one segment; 0 = constant means (the default here;
         the activity-steps preset sets 1, chosen on the real-signal tuning tasks)
@@ -107,23 +76,15 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         2007; :mod:`tscdl_bayes.inference.partition`): the cost per demo is O(T x the segment length), linear in
         frames; 0 = the exact recursion, O((T / block)^2)
     frame_shrinkage, frame_power : the single-frame Gaussians that place each change on its frame (as
-        :class:`~tscdl_bayes.changepoints.activity.ActivityHSMM`)
+        :class:`~tscdl_bayes.changepoints.activity.hsmm.ActivityHSMM`)
     random_state : seed
     """
 
     name = "segments"
 
-    #: fits pickled before the shared count existed (stop 17) read these
-    steps = "free"
-    max_steps = 0
-    balance = 0.0
-    drift = 0.0
-
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
-        "prune": Float(ge=0, lt=1),
-        "duration_shape": Float(ge=0), "steps": Choice("free", "shared"), "max_steps": Int(lo=0),
-        "balance": Float(ge=0), "drift": Float(ge=0),
+        "prune": Float(ge=0, lt=1), "duration_shape": Float(ge=0), "drift": Float(ge=0),
     }
 
     def __init__(
@@ -140,9 +101,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         between_floor: float = 0.05,
         prune: float = 1e-12,
         duration_shape: float = 0.0,
-        steps: str = "free",
-        max_steps: int = 0,
-        balance: float = 0.0,
         drift: float = 0.0,
         frame_shrinkage: float = 0.05,
         frame_power: float = 0.0,
@@ -160,9 +118,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self.between_floor = between_floor
         self.prune = prune
         self.duration_shape = duration_shape
-        self.steps = steps
-        self.max_steps = max_steps
-        self.balance = balance
         self.drift = drift
         self.frame_shrinkage = frame_shrinkage
         self.frame_power = frame_power
@@ -231,8 +186,14 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     def fit(self, space: StateSpace) -> "ContextSegments":
         start = time.perf_counter()
-        if self.steps not in ("free", "shared"):
-            raise OptionError("steps", self.steps, "one of free, shared", type(self).__name__)
+        _, short = self._fit_lengths(space)
+        self.diagnostics_ = self._fit_diagnostics(start, short)
+        return self
+
+    def _fit_lengths(self, space: StateSpace) -> tuple[list, str | None]:
+        """The statistics, their whitening, the minimum duration and the posterior over the length law's grid
+        (``rate_weights_``), pooled over the demos. Returns each demo's (segment table, minimum duration in blocks,
+        its length-law posterior, (rates, shapes) in blocks), and the short-demo warning or None."""
         self.dim_ = space.dim
         Y = self._fit_statistics(space)
         w = int(self.width_)
@@ -272,76 +233,31 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             kept.append((seg, Db, post, (qb, rb)))
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
-        if self.steps == "shared":
-            self._fit_steps(kept)
-        self.diagnostics_ = {
+        return kept, short
+
+    def _fit_diagnostics(self, start: float, short: str | None) -> dict:
+        one_shape = len(np.unique(self.shapes_)) == 1
+        out = {
             "inference": "exact",
-            "context_width": w,
+            "context_width": int(self.width_),
             "min_duration": int(self.duration_),
             "power": float(self.power_),
             "frame_power": float(self.frame_power_),
             "statistics_dims": int(self.axes_.shape[1]),
             "mean_segment_length": float((self.means_ * self.rate_weights_).sum()),
-            "rate_posterior": {(f"{m:.0f}" if len(shapes) == 1 else f"{m:.0f} r={r:g}"): float(p)
+            "rate_posterior": {(f"{m:.0f}" if one_shape else f"{m:.0f} r={r:g}"): float(p)
                                for m, r, p in zip(self.means_, self.shapes_, self.rate_weights_)},
             "converged": True,
             "seconds": time.perf_counter() - start,
         }
         if short:
-            self.diagnostics_["warning"] = short
-        if self.steps == "shared":
-            w = self.step_weights_
-            self.diagnostics_["steps_posterior"] = {int(k): float(p) for k, p in zip(self.step_grid_, w.sum(0))
-                                                    if p > 1e-3}
-            self.diagnostics_["balance_posterior"] = {f"{a:g}": float(p) for a, p in zip(self.balance_grid_, w.sum(1))}
-            self.diagnostics_["steps_max"] = int(self.step_grid_[-1])
-        return self
-
-    def _fit_steps(self, kept) -> None:
-        """The posterior over the shared number of segments S and the balance a (module docstring), from each demo's
-        kept segments: ``step_weights_`` (balance, S)."""
-        best = int(np.argmax(self.rate_weights_))
-        feasible = min(int(seg.T) // Db for seg, Db, _, _ in kept)
-        if self.max_steps > 0:
-            cap = int(self.max_steps)
-        else:
-            cap = 2 * max(len(post.map_ends[best]) + 1 for _, _, post, _ in kept) + 4
-        k_max = max(1, min(feasible, cap))
-        self.balance_grid_ = np.asarray(_BALANCES if self.balance == 0 else (float(self.balance),), dtype=float)
-        ev = np.zeros((len(self.balance_grid_), k_max + 1))
-        for seg, Db, post, (qb, rb) in kept:
-            ev += self._steps_table(seg, Db, post, (qb, rb), k_max, np.isfinite(ev).any(0)).log_evidence()
-        ev = ev[:, 1:]
-        if not np.isfinite(ev).any():
-            raise RuntimeError("no number of segments fits every demo (a demo shorter than the minimum duration?)")
-        w = np.exp(ev - ev.max())
-        self.step_grid_ = np.arange(1, k_max + 1)
-        self.step_weights_ = w / w.sum()  # (balance, S)
-
-    def _steps_table(self, seg, Db, post, law, k_max: int, want: np.ndarray):
-        """A demo's counted tables over the kept segments; its exact tables (``prune = 0``) where pruning kept no
-        segmentation with any of the counts ``want`` (a boolean mask over 0..k_max) allows."""
-        table = counted_partition(seg, Db, post, k_max, self.balance_grid_)
-        have = np.isfinite(table.log_evidence()).any(0)
-        if self.prune > 0 and not (have & want).any():
-            exact = partition_posterior(seg, Db, law[0], prune=0.0, backward=False, shape=law[1])
-            table = counted_partition(seg, Db, exact, k_max, self.balance_grid_)
-        return table
-
-    def _draw_steps(self, n_draws: int, seed) -> tuple[np.ndarray, np.ndarray]:
-        """Draws of (balance index, S); draw s uses the stream SeedSequence([seed, s]) (the same draw here and in
-        :meth:`global_draws`)."""
-        base = 0 if seed is None else int(seed)
-        flat = self.step_weights_.ravel()
-        idx = np.asarray([np.random.default_rng(np.random.SeedSequence([base, s])).choice(len(flat), p=flat)
-                          for s in range(int(n_draws))], dtype=int)
-        j, i = np.unravel_index(idx, self.step_weights_.shape)
-        return j, self.step_grid_[i]
+            out["warning"] = short
+        return out
 
     # -- the globals --------------------------------------------------------------------------------------------------
     def _check_fitted(self):
         if not hasattr(self, "rates_"):
-            raise RuntimeError("ContextSegments is not fitted: call fit(space) first")
+            raise RuntimeError(f"{type(self).__name__} is not fitted: call fit(space) first")
 
     def _draw_rates(self, n_draws: int, seed) -> np.ndarray:
         """Draw s of q uses the stream SeedSequence([seed, s]) (the same draw here and in :meth:`global_draws`)."""
@@ -352,9 +268,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         return np.asarray(idx, dtype=int)
 
     def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
-        if self.steps == "shared":
-            j, n = self._draw_steps(n_draws, seed)
-            return {"n_segments": (n.astype(float), ()), "step_balance": (self.balance_grid_[j], ())}
         idx = self._draw_rates(n_draws, seed)
         q = self.rates_[idx]
         out = {"segment_rate": (q, ()), "mean_segment_length": (self.duration_ + (1 - q) / q, ())}
@@ -389,6 +302,23 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
         return score
 
+    def _draw_laws(self, n_draws: int, seed):
+        """What draw s takes from the globals before it draws each demo's segmentation: the index of its length law
+        on the grid (``_draw_rates``)."""
+        return self._draw_rates(n_draws, seed)
+
+    def _demo_sampler(self, seg: SegmentScore, Db: int, T: int, laws):
+        """For one demo: a function (s, rng) -> the block after which each segment of draw s ends (its segmentation
+        given the length law of draw s, exactly), and the MAP segmentation under the likeliest law."""
+        rates, shapes = self._block_params(T)
+        post = partition_posterior(seg, Db, rates, prune=self.prune, shape=shapes)
+
+        def sample(s: int, rng: np.random.Generator) -> np.ndarray:
+            r = int(laws[s])
+            return partition_sample(seg, Db, rates[r], post.at(r), rng, shapes[r])
+
+        return sample, post.map_ends[int(np.argmax(self.rate_weights_))]
+
     def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
         self._check_fitted()
         if space.dim != self.dim_:
@@ -396,23 +326,14 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         Y = self._statistics(space)
         Yw = self._whiten(Y)
         S = max(1, int(n_draws))
-        rate_idx = self._draw_rates(S, seed)
-        shared = self.steps == "shared"
-        bal, n_steps = self._draw_steps(S, seed) if shared else (None, None)
+        laws = self._draw_laws(S, seed)
         base = 0 if seed is None else int(seed)
         frames, out_paths, p_trans, map_path = [], [], [], []
         for i, y in enumerate(Yw):
             T = len(y)
             seg = self._segment_table(y)
             edges, Db = self._grid(T)
-            rates, shapes = self._block_params(T)
-            post = partition_posterior(seg, Db, rates, prune=self.prune, shape=shapes, backward=not shared)
-            if shared:
-                want = np.zeros(int(self.step_grid_[-1]) + 1, dtype=bool)
-                want[np.unique(n_steps)] = True
-                table = self._steps_table(seg, Db, post, (rates, shapes), int(self.step_grid_[-1]), want)
-                ok = np.flatnonzero(np.isfinite(table.log_evidence()[0]))
-                fit_k = lambda k: int(ok[np.argmin(np.abs(ok - k))])  # noqa: E731  (nearest feasible count)
+            sample, map_ends = self._demo_sampler(seg, Db, T, laws)
             paths = np.zeros((S, T), dtype=np.int64)
             p_acc = np.zeros(T)
             x = space.states[i]
@@ -421,11 +342,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
                                     np.cumsum(x[:, :, None] * x[:, None, :], axis=0)]))
             for s in range(S):
                 rng = np.random.default_rng(np.random.SeedSequence([base, s, i + 1]))
-                r = int(rate_idx[s])
-                if shared:
-                    ends = edges[counted_sample(seg, table, fit_k(n_steps[s]), rng, int(bal[s])) + 1] - 1
-                else:
-                    ends = edges[partition_sample(seg, Db, rates[r], post.at(r), rng, shapes[r]) + 1] - 1
+                ends = edges[sample(s, rng) + 1] - 1
                 path = _path_of(ends, T)
                 if len(ends):
                     path = self._refine(path, self._segment_frames(x, path, sums), rng, p_acc)
@@ -433,12 +350,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             frames.append(np.arange(T))
             out_paths.append(paths)
             p_trans.append(np.clip(p_acc[: T - 1] / S, 0.0, 1.0))
-            if shared:
-                j_map, i_map = np.unravel_index(int(np.argmax(self.step_weights_)), self.step_weights_.shape)
-                k_map = fit_k(int(self.step_grid_[i_map]))
-                map_path.append(_path_of(edges[counted_map(seg, table, k_map, int(j_map)) + 1] - 1, T))
-            else:
-                map_path.append(_path_of(edges[post.map_ends[int(np.argmax(self.rate_weights_))] + 1] - 1, T))
+            map_path.append(_path_of(edges[map_ends + 1] - 1, T))
         n_reg = int(max(p.max() for p in out_paths) + 1)
         return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path,
                                n_regimes=max(n_reg, int(max(m.max() for m in map_path)) + 1),
