@@ -15,7 +15,7 @@ import torch
 from pyro.infer import TraceEnum_ELBO, config_enumerate
 
 from tscdl_bayes.changepoints.dpgmm import BayesDPGMM, _dpgmm_model
-from tscdl_bayes.inference.mixture import ComponentPrior, component_log_prob, lowrank_log_prob
+from tscdl_bayes.inference.mixture_components import ComponentPrior, component_log_prob, lowrank_log_prob
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.inference.stickbreaking import stick_breaking_log_weights
 from tscdl_bayes.inference.svi import ConvergenceWarning

@@ -13,7 +13,7 @@ import torch
 from pyro.infer import Trace_ELBO, TraceEnum_ELBO, config_enumerate
 from sklearn.metrics import adjusted_rand_score
 
-from tscdl_bayes.inference.mixture import ComponentPrior
+from tscdl_bayes.inference.mixture_components import ComponentPrior
 from tscdl_bayes.inference.svi import ConvergenceWarning
 from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer, _nested_model
 from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionClusterer

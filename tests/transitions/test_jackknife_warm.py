@@ -43,7 +43,7 @@ def test_a_mixture_moved_to_a_new_standardisation_starts_at_its_fixed_point():
     (a cold fit on the same data needs many)."""
     import numpy as np
 
-    from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm, rescale_mixture
+    from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm, rescale_mixture
 
     rng = np.random.default_rng(0)
     X = np.concatenate([rng.normal(m, 0.3, size=(150, 3)) for m in (-3.0, 0.0, 3.0)])

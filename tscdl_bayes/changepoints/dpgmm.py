@@ -46,7 +46,7 @@ exact; what ``infer_discrete`` at temperature 1 samples, without the Pyro round 
 over the mean-field posterior of the globals.
 
 The building blocks (component priors, the vectorised component log-likelihoods, initialisation from labels) live in
-:mod:`tscdl_bayes.inference.mixture`, shared with the nested transition-state mixture
+:mod:`tscdl_bayes.inference.mixture_components`, shared with the nested transition-state mixture
 (``transitions/bayes_clustering.py``).
 """
 
@@ -92,7 +92,7 @@ __all__ = [
     "BayesDPGMM",
 ]
 
-from tscdl_bayes.inference.mixture import (  # noqa: E402 (the building blocks, shared with the nested mixture)
+from tscdl_bayes.inference.mixture_components import (  # noqa: E402 (the building blocks, shared with the nested mixture)
     COVARIANCES,
     DTYPE,
     ComponentPrior,
@@ -383,7 +383,7 @@ class BayesDPGMM(ChangepointModel):
         return self
 
     def _sklearn_labels(self, Xs: np.ndarray) -> np.ndarray:
-        from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+        from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm
 
         settings = DPGMMSettings(truncation=self.truncation, alpha=self.alpha, covariance_type="diag", dof_extra=0.0)
         labels, _, _ = fit_dpgmm(Xs, settings, self.random_state)

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
-from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm
 from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
@@ -21,7 +21,7 @@ __all__ = ["PointDPGMM"]
 
 
 class PointDPGMM(ChangepointModel):
-    """DP-GMM change points by ``BayesianGaussianMixture`` (see :mod:`tscdl_bayes.mixture` for the priors).
+    """DP-GMM change points by ``BayesianGaussianMixture`` (see :mod:`tscdl_bayes.inference.point_dpgmm` for the priors).
 
     Parameters
     ----------
@@ -32,7 +32,7 @@ class PointDPGMM(ChangepointModel):
     truncation : upper bound on the number of components (the original code used mean demo length / 45)
     alpha : DP concentration alpha0
     covariance_type : ``full`` (default), ``diag`` (the original code), ``tied`` or ``spherical``
-    dof_extra, cov_prior_scale, mean_precision_prior : priors of the mixture (mixture.py)
+    dof_extra, cov_prior_scale, mean_precision_prior : priors of the mixture (``inference/point_dpgmm.py``)
     reg_covar : variance added to every component's diagonal (in standardised units); it must stay below the
         squared step-to-step change that separates regimes, or the dynamics become invisible
     max_iter, n_init : variational EM iterations and restarts
@@ -113,8 +113,8 @@ class PointDPGMM(ChangepointModel):
         number of windows. The windows of one frame differ between the two fits by a per-column affine map (each
         fit standardises states and windows on its own demos), read off the shared frames' means and sds
         (``window_stats_``); under it, the first E-step gives every window the responsibilities the full fit
-        gave it (``mixture.rescale_mixture``)."""
-        from tscdl_bayes.mixture import rescale_mixture
+        gave it (``point_dpgmm.rescale_mixture``)."""
+        from tscdl_bayes.inference.point_dpgmm import rescale_mixture
 
         stats = getattr(full, "window_stats_", None) or {}
         n, s1, s2 = 0, 0.0, 0.0

@@ -42,7 +42,7 @@ from pyro.infer import config_enumerate
 from pyro.infer.autoguide import init_to_median, init_to_value
 from pyro.ops.indexing import Vindex
 
-from tscdl_bayes.inference.mixture import (
+from tscdl_bayes.inference.mixture_components import (
     COVARIANCES,
     DTYPE,
     ComponentPrior,

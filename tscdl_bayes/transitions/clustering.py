@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tscdl_bayes.errors import InputError
-from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm, relabel_by_order
+from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm, relabel_by_order
 from tscdl_bayes.params import Choice, Float, Int, Optional, Parameterised
 
 __all__ = ["ORDERS", "TransitionClusterer", "PointNestedClusterer", "split_levels", "cluster_name"]
@@ -130,8 +130,9 @@ class _Level:
 class PointNestedClusterer(TransitionClusterer):
     """The paper's nested DP-GMM by scikit-learn: outer mixture (alpha1), then one inner mixture per outer cluster
     (alpha2). ``assign`` on the fitted candidates returns the fitted labels; on other data, the most probable
-    component at each level. The priors are those of :mod:`tscdl_bayes.mixture` (shared by both levels); each level
-    is fitted on at most n / ``points_per_dim`` principal axes of its data (``principal_projection``; 0 = all)."""
+    component at each level. The priors are those of :mod:`tscdl_bayes.inference.point_dpgmm` (shared by both
+    levels); each level is fitted on at most n / ``points_per_dim`` principal axes of its data
+    (``principal_projection``; 0 = all)."""
 
     param_specs = {
         "order": Choice(*ORDERS), "alpha1": Float(gt=0), "alpha2": Float(gt=0), "truncation1": Int(lo=1),

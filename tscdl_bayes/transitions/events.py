@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tscdl_bayes.errors import OptionError
-from tscdl_bayes.mixture import DPGMMSettings, fit_dpgmm
+from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm
 
 __all__ = ["Event", "group_events", "credible_interval"]
 

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from tscdl_bayes.inference.mixture import kmeans_labels
+from tscdl_bayes.inference.mixture_components import kmeans_labels
 
 
 def test_kmeans_start_on_fewer_distinct_rows_than_k_is_exact_and_quiet():

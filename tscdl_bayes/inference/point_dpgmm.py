@@ -10,6 +10,11 @@ components are not pruned and a smooth trajectory is cut into many tiny pieces. 
   the prior's covariance shape unless the data insist;
 - ``cov_prior_scale``: the prior covariance is ``cov_prior_scale**2`` times the per-dimension data variance
   (diagonal), so the expected component width is a fixed fraction of the data's spread, whatever the units.
+
+Used for the paper's point estimate at both of its mixture steps: the change points over stacked windows
+(``changepoints/point.py``, Algorithm 1 steps 4-8) and the nested transition-state clustering
+(``transitions/clustering.py``, steps 9-13), and to group transitions into events (``transitions/events.py``).
+The Pyro mixtures' building blocks are in :mod:`tscdl_bayes.inference.mixture_components`.
 """
 
 from __future__ import annotations
