@@ -14,7 +14,8 @@ import pytest
 import torch
 from pyro.infer import TraceEnum_ELBO, config_enumerate
 
-from tscdl_bayes.changepoints.dpgmm import BayesDPGMM, _dpgmm_model
+from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
+from tscdl_bayes.changepoints.dpgmm_model import dpgmm_model
 from tscdl_bayes.inference.mixture_components import ComponentPrior, component_log_prob, lowrank_log_prob
 from tscdl_bayes.data.synthetic import synthesize
 from tscdl_bayes.inference.stickbreaking import stick_breaking_log_weights
@@ -95,7 +96,7 @@ def test_enumerated_elbo_equals_the_brute_force_marginal():
         "sigma": torch.rand(K, 3, generator=g, dtype=torch.float64) + 0.5,
         "W": torch.randn(K, 3, 1, generator=g, dtype=torch.float64),
     }
-    model = config_enumerate(lambda X: _dpgmm_model(X, K, prior, 1.0, None, None, 0.5), default="parallel")
+    model = config_enumerate(lambda X: dpgmm_model(X, K, prior, 1.0, None, None, 0.5), default="parallel")
 
     def guide(X):
         with pyro.plate("sticks", K - 1):

@@ -15,7 +15,8 @@ from sklearn.metrics import adjusted_rand_score
 
 from tscdl_bayes.inference.mixture_components import ComponentPrior
 from tscdl_bayes.inference.svi import ConvergenceWarning
-from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer, _nested_model
+from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
+from tscdl_bayes.transitions.nested_mixture import nested_model
 from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionClusterer
 
 FAST = dict(num_steps=150, restarts=1, random_state=0)
@@ -130,7 +131,7 @@ def test_weighted_closed_form_equals_the_enumerated_model():
     }
     guide = _delta_guide(values, K1, K2)
     def loss(A_, B_, scale, weight):
-        model = config_enumerate(lambda A, B: _nested_model(A, B, K1, K2, pa, pb, 1.0, 1.0, scale, weight), "parallel")
+        model = config_enumerate(lambda A, B: nested_model(A, B, K1, K2, pa, pb, 1.0, 1.0, scale, weight), "parallel")
         elbo = TraceEnum_ELBO(max_plate_nesting=2) if weight is None else Trace_ELBO(max_plate_nesting=2)
         return elbo.loss(model, guide, A_, B_)
 

@@ -45,9 +45,10 @@ exact; what ``infer_discrete`` at temperature 1 samples, without the Pyro round 
 1 - sum_k p_s(z_t = k) p_s(z_{t+1} = k) over the draws of the globals: exact per draw given the globals, averaged
 over the mean-field posterior of the globals.
 
-The building blocks (component priors, the vectorised component log-likelihoods, initialisation from labels) live in
+The Pyro model itself and one restart of its fit are in :mod:`tscdl_bayes.changepoints.dpgmm_model`; its building
+blocks (component priors, the vectorised component log-likelihoods, initialisation from labels) in
 :mod:`tscdl_bayes.inference.mixture_components`, shared with the nested transition-state mixture
-(``transitions/bayes_clustering.py``).
+(``transitions/nested_mixture.py``).
 """
 
 from __future__ import annotations
@@ -55,120 +56,22 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
 import torch
-from pyro import poutine
-from pyro.infer import config_enumerate
-from pyro.infer.autoguide import init_to_median, init_to_value
-from pyro.ops.indexing import Vindex
 
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.changepoints.dpgmm_model import fit_restart
 from tscdl_bayes.errors import InputError
+from tscdl_bayes.inference.mixture_components import COVARIANCES, DTYPE, ComponentPrior, component_log_prob, fast_float
 from tscdl_bayes.inference.stickbreaking import (
     dp_expected_clusters,
     expected_occupied_components,
     stick_breaking_log_weights,
 )
-from tscdl_bayes.inference.svi import (
-    GuidePosterior,
-    SVIFit,
-    auto_guide,
-    best_of,
-    guide_posterior,
-    make_elbo,
-    run_svi,
-)
+from tscdl_bayes.inference.svi import GuidePosterior, best_of
 from tscdl_bayes.params import Bool, Choice, Float, Int, OneOf, Optional, Pair
 from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_basis
 
-__all__ = [
-    "COVARIANCES",
-    "ComponentPrior",
-    "sample_components",
-    "component_log_prob",
-    "lowrank_log_prob",
-    "init_components",
-    "BayesDPGMM",
-]
-
-from tscdl_bayes.inference.mixture_components import (  # noqa: E402 (the building blocks, shared with the nested mixture)
-    COVARIANCES,
-    DTYPE,
-    ComponentPrior,
-    component_log_prob,
-    fast_float,
-    init_components,
-    initial_sticks,
-    kmeans_labels,
-    lowrank_log_prob,
-    noise_prior,
-    sample_components,
-)
-
-
-def _dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, shared_noise=False):
-    """The generative model of the module docstring; z is enumerated (``config_enumerate`` is applied by callers)."""
-    N = X.shape[0]
-    if shared_noise:  # one residual sd per column for every component (outside the component plate)
-        sigma = pyro.sample("sigma", noise_prior(prior))
-    if alpha_prior is not None:
-        shape, rate = (torch.tensor(float(v), dtype=DTYPE) for v in alpha_prior)
-        a = pyro.sample("alpha", dist.Gamma(shape, rate))
-    else:
-        a = torch.tensor(alpha, dtype=DTYPE)
-    if K > 1:
-        with pyro.plate("sticks", K - 1):
-            beta = pyro.sample("beta", dist.Beta(torch.ones((), dtype=DTYPE), a))
-        log_pi = stick_breaking_log_weights(beta)
-    else:
-        log_pi = torch.zeros(1, dtype=DTYPE)
-    with pyro.plate("component", K):
-        comps = sample_components(prior, noise=not shared_noise)
-    if shared_noise:
-        comps["sigma"] = sigma.expand(K, prior.dim)
-    with pyro.plate("data", N, subsample_size=subsample_size) as idx, poutine.scale(scale=tempering):
-        ll = component_log_prob(X[idx], comps, prior)  # (K, B)
-        z = pyro.sample("z", dist.Categorical(logits=log_pi))
-        pyro.factor("x", Vindex(ll)[z, torch.arange(len(idx))])
-
-
-_INIT_SHIFTS = [0, 1, -1, 2, -2, 3, -3]  # restart r starts k-means at k0 + _INIT_SHIFTS[r % 7] components
-
-
-def _fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k0: int, sk_labels,
-                 sub, tau: float, alpha_prior) -> SVIFit:
-    """Restart ``r`` of :meth:`BayesDPGMM.fit`, a job of its own (``inference.svi.best_of``): initialise from
-    k-means (``k0`` shifted by the restart) or the scikit-learn labels, run SVI, keep a copy of the guide."""
-    pyro.set_rng_seed(seed)
-    rng = np.random.default_rng(seed)
-    if sk_labels is not None:
-        labels = sk_labels
-    else:
-        k = k0 if est.init_components else int(np.clip(k0 + _INIT_SHIFTS[r % len(_INIT_SHIFTS)], 1, K))
-        labels = kmeans_labels(Xs, k, seed)
-    values, masses, _ = init_components(Xs, labels, K, est.prior_, rng)
-    shared = est.noise == "shared"
-    if shared:  # the mass-weighted rms of the clusters' residual sds
-        w = torch.as_tensor(masses / max(masses.sum(), 1e-12), dtype=DTYPE)[:, None]
-        values["sigma"] = torch.sqrt((w * values["sigma"] ** 2).sum(0))
-    if K > 1:
-        values["beta"] = initial_sticks(masses)
-    if alpha_prior is not None:
-        values["alpha"] = torch.tensor(float(est.alpha), dtype=DTYPE)
-    model = config_enumerate(
-        lambda X: _dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau, shared), default="parallel"
-    )
-    guide = auto_guide(model, ["z"], est.guide, init_to_value(values=values, fallback=init_to_median), est.init_scale)
-    with fast_float():
-        fit = run_svi(
-            model, guide, torch.as_tensor(Xs, dtype=DTYPE), loss=make_elbo(1, jit=est.jit), num_steps=est.num_steps,
-            lr=est.lr, lr_final=est.lr_final, min_steps=est.min_steps, rtol=est.tol,
-            desc=f"bayes-dpgmm restart {r + 1}", progress=est.progress, warn=False, seed=seed,
-        )
-    fit.params = {}  # the guide copy is what we keep
-    fit.state = guide_posterior(guide)
-    return fit
+__all__ = ["BayesDPGMM"]
 
 
 #: What a fit that stopped at ``num_steps`` means for this model (measured: README, "Measured figures"). On the
@@ -346,7 +249,7 @@ class BayesDPGMM(ChangepointModel):
         alpha_prior = tuple(self.alpha_prior) if self.alpha_prior is not None else None
         k0 = self.init_components or int(np.clip(round(dp_expected_clusters(self.alpha, N)), 2, K))
         sk_labels = self._sklearn_labels(Xs) if self.init == "sklearn" else None
-        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="bayes-dpgmm",
+        best, fits = best_of(fit_restart, self.restarts, self.random_state, desc="bayes-dpgmm",
                              hint=_BUDGET_NOTE, args=(self, Xs, K, k0, sk_labels, sub, tau, alpha_prior))
         guides: dict[int, GuidePosterior] = {f.seed: f.state for f in fits}
         Xt = torch.as_tensor(Xs, dtype=DTYPE)

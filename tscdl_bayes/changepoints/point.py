@@ -21,7 +21,7 @@ __all__ = ["PointDPGMM"]
 
 
 class PointDPGMM(ChangepointModel):
-    """DP-GMM change points by ``BayesianGaussianMixture`` (see :mod:`tscdl_bayes.inference.point_dpgmm` for the priors).
+    """DP-GMM change points by ``BayesianGaussianMixture`` (the priors: :mod:`tscdl_bayes.inference.point_dpgmm`).
 
     Parameters
     ----------

@@ -24,9 +24,11 @@ Each part is standardised and, as in the point clusterer, reduced to at most n /
 axes (n: the candidates' total weight, i.e. one demonstration set's worth of transitions): a diagonal Gaussian
 over 100 correlated visual dimensions counts the same evidence 100 times and splits every cluster by demo.
 
-The component blocks (priors, vectorised log-likelihoods, initialisation) are those of
-``changepoints/dpgmm.py``. Cluster names are those of ``clustering.cluster_name`` (``K1``, ``K1.Z2``), numbered by
-the mean ``order_key`` of the fitted candidates (so ``K1`` is the earliest transition of the task).
+The model and one restart of its SVI fit are in :mod:`tscdl_bayes.transitions.nested_mixture`; the component
+blocks (priors, vectorised log-likelihoods, initialisation) are those of the change-point mixture
+(:mod:`tscdl_bayes.inference.mixture_components`). Cluster names are those of ``clustering.cluster_name`` (``K1``,
+``K1.Z2``), numbered by the mean ``order_key`` of the fitted candidates (so ``K1`` is the earliest transition of the
+task).
 """
 
 from __future__ import annotations
@@ -34,14 +36,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
 import torch
-from pyro import poutine
-from pyro.infer import config_enumerate
-from pyro.infer.autoguide import init_to_median, init_to_value
-from pyro.ops.indexing import Vindex
 
+from tscdl_bayes.errors import InputError
 from tscdl_bayes.inference.mixture_components import (
     COVARIANCES,
     DTYPE,
@@ -51,68 +48,20 @@ from tscdl_bayes.inference.mixture_components import (
     init_components,
     initial_sticks,
     kmeans_labels,
-    sample_components,
 )
-from tscdl_bayes.errors import InputError
+from tscdl_bayes.inference.stickbreaking import dp_expected_clusters
+from tscdl_bayes.inference.svi import GuidePosterior, best_of
 from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
-from tscdl_bayes.inference.stickbreaking import dp_expected_clusters, stick_breaking_log_weights
-from tscdl_bayes.inference.svi import (
-    GuidePosterior,
-    SVIFit,
-    auto_guide,
-    best_of,
-    guide_posterior,
-    make_elbo,
-    run_svi,
+from tscdl_bayes.transitions.clustering import (
+    ORDERS,
+    TransitionClusterer,
+    cluster_name,
+    principal_projection,
+    split_levels,
 )
-from tscdl_bayes.transitions.clustering import ORDERS, TransitionClusterer, cluster_name, principal_projection, split_levels
+from tscdl_bayes.transitions.nested_mixture import fit_restart, log_pi
 
 __all__ = ["BayesNestedClusterer"]
-
-
-def _log_pi(beta: torch.Tensor | None, K: int, batch: tuple[int, ...] = ()) -> torch.Tensor:
-    if K == 1 or beta is None:
-        return torch.zeros(batch + (1,), dtype=DTYPE)
-    return stick_breaking_log_weights(beta)
-
-
-def _nested_model(A, B, K1, K2, prior_a, prior_b, alpha1, alpha2, scale, weight):
-    """The model of the module docstring. ``scale`` (float): equal weights, enumerated; ``weight`` (M,) tensor:
-    unequal weights, the sums over assignments written out."""
-    M = A.shape[0]
-    beta1 = None
-    if K1 > 1:
-        with pyro.plate("outer_sticks", K1 - 1):
-            beta1 = pyro.sample("outer_beta", dist.Beta(torch.ones((), dtype=DTYPE), torch.tensor(alpha1, dtype=DTYPE)))
-    with pyro.plate("outer_component", K1):
-        outer = sample_components(prior_a, "outer_")
-    log_pi1 = _log_pi(beta1, K1)
-    ll_a = component_log_prob(A, outer, prior_a)  # (K1, M)
-    if B is not None:
-        beta2 = None
-        with pyro.plate("inner_outer", K1, dim=-2):
-            if K2 > 1:
-                with pyro.plate("inner_sticks", K2 - 1, dim=-1):
-                    beta2 = pyro.sample(
-                        "inner_beta", dist.Beta(torch.ones((), dtype=DTYPE), torch.tensor(alpha2, dtype=DTYPE))
-                    )
-            with pyro.plate("inner_component", K2, dim=-1):
-                inner = sample_components(prior_b, "inner_")
-        log_pi2 = _log_pi(beta2, K2, (K1,))  # (K1, K2)
-        ll_b = component_log_prob(B, inner, prior_b)  # (K1, K2, M)
-    if weight is not None:  # unequal weights: the exact marginal, written out
-        joint = log_pi1[:, None] + ll_a
-        if B is not None:
-            joint = (joint[:, None, :] + log_pi2[..., None] + ll_b).reshape(-1, M)
-        pyro.factor("obs", (weight * torch.logsumexp(joint, dim=0)).sum())
-        return
-    with pyro.plate("data", M), poutine.scale(scale=scale):
-        ar = torch.arange(M)
-        a = pyro.sample("outer_z", dist.Categorical(logits=log_pi1))
-        pyro.factor("outer_obs", Vindex(ll_a)[a, ar])
-        if B is not None:
-            b = pyro.sample("inner_z", dist.Categorical(logits=Vindex(log_pi2)[a]))
-            pyro.factor("inner_obs", Vindex(ll_b)[a, b, ar])
 
 
 class _Scaler:
@@ -131,42 +80,6 @@ class _Scaler:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         Xs = self._standardise(X)
         return Xs if self.projection is None else self.projection(Xs)
-
-
-_INIT_SHIFTS = [0, 1, -1, 2, -2]  # a k-means restart r starts at the DP's expected count + _INIT_SHIFTS[r % 5]
-
-
-def _fit_restart(r: int, seed: int, est: "BayesNestedClusterer", As, Bs, w, n_eff: float, point_labels,
-                 equal: bool, scale: float, wt) -> SVIFit:
-    """Restart ``r`` of :meth:`BayesNestedClusterer.fit`, a job of its own (``inference.svi.best_of``): the start
-    (the point clustering's labels, or k-means at a shifted count), SVI, and a copy of the guide in ``state``."""
-    K1, K2 = est.K1_, est.K2_
-    model = config_enumerate(
-        lambda A_, *B_: _nested_model(
-            A_, B_[0] if B_ else None, K1, K2, est.prior_a_, est.prior_b_, est.alpha1, est.alpha2, scale, wt
-        ),
-        default="parallel",
-    )
-    At = torch.as_tensor(As, dtype=DTYPE)
-    data = (At,) if Bs is None else (At, torch.as_tensor(Bs, dtype=DTYPE))
-    pyro.set_rng_seed(seed)
-    rng = np.random.default_rng(seed)
-    use_point = est.init == "point" or (est.init == "auto" and r == 0)
-    values = est._init_values(As, Bs, w, n_eff, r - (est.init == "auto"), _INIT_SHIFTS, seed, rng,
-                              point_labels if use_point else None)
-    guide = auto_guide(model, ["outer_z", "inner_z"], est.guide,
-                       init_to_value(values=values, fallback=init_to_median), est.init_scale)
-    # equal weights: assignments enumerated; unequal: summed out in closed form, no discrete site left
-    loss = make_elbo(2, enumerated=equal, jit=est.jit)
-    with fast_float():
-        fit = run_svi(
-            model, guide, *data, loss=loss, num_steps=est.num_steps,
-            lr=est.lr, lr_final=est.lr_final, min_steps=est.min_steps, rtol=est.tol,
-            desc=f"nested clustering restart {r + 1}", progress=est.progress, warn=False, seed=seed,
-        )
-    fit.params = {}
-    fit.state = guide_posterior(guide)
-    return fit
 
 
 class BayesNestedClusterer(TransitionClusterer):
@@ -328,7 +241,7 @@ class BayesNestedClusterer(TransitionClusterer):
         wt = None if equal else torch.as_tensor(w, dtype=DTYPE)
         n_eff = max(1.0, float(w.sum()) / max(float(w.max()), 1e-12))  # candidates per unit weight
         point_labels = self._point_labels(As, Bs, draw) if self.init in ("point", "auto") else None
-        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="nested clustering",
+        best, fits = best_of(fit_restart, self.restarts, self.random_state, desc="nested clustering",
                              hint="raise num_steps", args=(self, As, Bs, w, n_eff, point_labels, equal, scale, wt))
         guides: dict[int, GuidePosterior] = {f.seed: f.state for f in fits}
         self.guide_ = guides[best.seed]
@@ -415,11 +328,11 @@ class BayesNestedClusterer(TransitionClusterer):
         """log p(a, b | candidate, globals): (M, K1, K2) for one draw of the globals."""
         K1, K2 = self.K1_, self.K2_
         outer = {k[len("outer_"):]: v for k, v in g.items() if k.startswith("outer_") and k != "outer_beta"}
-        log_pi1 = _log_pi(g.get("outer_beta"), K1)
+        log_pi1 = log_pi(g.get("outer_beta"), K1)
         joint = (log_pi1[:, None] + component_log_prob(At, outer, self.prior_a_)).T[:, :, None]  # (M, K1, 1)
         if Bt is not None:
             inner = {k[len("inner_"):]: v for k, v in g.items() if k.startswith("inner_") and k != "inner_beta"}
-            log_pi2 = _log_pi(g.get("inner_beta"), K2, (K1,))
+            log_pi2 = log_pi(g.get("inner_beta"), K2, (K1,))
             joint = joint + (log_pi2[..., None] + component_log_prob(Bt, inner, self.prior_b_)).permute(2, 0, 1)
         M = joint.shape[0]
         return torch.log_softmax(joint.reshape(M, -1), dim=-1).reshape(M, K1, K2)
@@ -480,7 +393,7 @@ class BayesNestedClusterer(TransitionClusterer):
         S = max(1, int(n_draws))
         per_draw = [self._draw_globals(s, seed)[0] for s in range(S)]
         d = {k: torch.stack([g[k] for g in per_draw]) for k in per_draw[0]}
-        out = {"outer_weights": (torch.exp(_log_pi(d.get("outer_beta"), self.K1_, (S,))).numpy(), ("outer_component",))}
+        out = {"outer_weights": (torch.exp(log_pi(d.get("outer_beta"), self.K1_, (S,))).numpy(), ("outer_component",))}
         dims = {
             "outer_mu": ("outer_component", "outer_feature"), "outer_sigma": ("outer_component", "outer_feature"),
             "outer_W": ("outer_component", "outer_feature", "outer_rank"),
@@ -492,7 +405,7 @@ class BayesNestedClusterer(TransitionClusterer):
         }
         if self.nested_:
             out["inner_weights"] = (
-                torch.exp(_log_pi(d.get("inner_beta"), self.K2_, (S, self.K1_))).numpy(),
+                torch.exp(log_pi(d.get("inner_beta"), self.K2_, (S, self.K1_))).numpy(),
                 ("outer_component", "inner_component"),
             )
         for name, value in d.items():
