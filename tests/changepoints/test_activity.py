@@ -221,8 +221,8 @@ def test_real_recording_fixture_count_within_twice_the_truth(preset):
 
 def test_shared_steps_recover_the_count_and_draw_one_count_per_draw():
     """SharedSteps: one number of segments for all demos, with a posterior (module docstring of
-    changepoints.activity.shared_steps): it finds the three activities of every demo; every draw has one count for every demo,
-    the count the joint global draw of the same index exports; same seed, same draws."""
+    changepoints.activity.shared_steps): it finds the three activities of every demo; every draw has one count for
+    every demo, the count the joint global draw of the same index exports; same seed, same draws."""
     demos = periodic_task(n_demos=4, seed=1)
     space = build_states(demos, "K")
     shared = SharedSteps(random_state=0).fit(space)

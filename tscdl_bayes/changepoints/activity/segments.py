@@ -1,11 +1,12 @@
 """Activity segments: exact Bayesian change points per demo over context statistics (a product-partition model).
 
 Like :mod:`~tscdl_bayes.changepoints.activity.hsmm`, a regime is a sustained activity seen through its context
-statistics (:mod:`~tscdl_bayes.changepoints.activity.context`), but each demo's activities get their own parameters: in a multi-person
-recording set the same step looks different from person to person (and two steps of one person can look alike
-across people), so regimes shared by all demos either split by person or merge neighbouring steps. Here each
-segment of a demo has its own mean of the statistics, and the steps are matched across demos afterwards by the
-transition-state stage (the paper's Section III-B), which is where TSC shares information between demos.
+statistics (:mod:`~tscdl_bayes.changepoints.activity.context`), but each demo's activities get their own
+parameters: in a multi-person recording set the same step looks different from person to person (and two steps of
+one person can look alike across people), so regimes shared by all demos either split by person or merge
+neighbouring steps. Here each segment of a demo has its own mean of the statistics, and the steps are matched
+across demos afterwards by the transition-state stage (the paper's Section III-B), which is where TSC shares
+information between demos.
 
 Model, per demo, in statistics whitened by their within-segment covariance and rotated so that the prior
 covariance of segment means is diagonal (both estimated from all demos)::

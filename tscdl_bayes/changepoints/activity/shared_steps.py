@@ -43,7 +43,8 @@ from tscdl_bayes.states import StateSpace
 __all__ = ["SharedSteps"]
 
 
-_BALANCES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)  # the grid of the shared count's balance a when ``balance`` = 0
+#: the grid of the shared count's balance a when ``balance`` = 0
+_BALANCES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
 
 
 class SharedSteps(ContextSegments):
