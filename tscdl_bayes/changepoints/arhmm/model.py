@@ -41,67 +41,35 @@ paper's "last state before the regime changes" (III-A). It is also the frame the
 (:mod:`tscdl_bayes.data.synthetic`: the dwell frame on a target, last frame of a reach;
 :mod:`tscdl_bayes.data.synthetic_slds`: last frame labelled with the old regime). Attributing step j to frame j
 instead would put every transition state one frame early. Frame 0 gets no regime (no step produces it).
+
+This module holds the model and its guide side by side; the start and the SVI / NUTS drivers are in
+:mod:`~tscdl_bayes.changepoints.arhmm.fit`, the draws of the globals and the regime posterior in
+:mod:`~tscdl_bayes.changepoints.arhmm.export` (both mixins of :class:`ARHMM`).
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pyro
 import pyro.distributions as dist
 import torch
-from pyro.infer import MCMC, NUTS, TraceMeanField_ELBO
-from pyro.infer.autoguide.initialization import init_to_value
 
-from tscdl_bayes.changepoints.arhmm.emission import Steps, _safe_log, slds_emission
-from tscdl_bayes.changepoints.arhmm.init import RegimeInit, initial_regimes, relabel_with_rest, with_rest
-from tscdl_bayes.changepoints.arhmm.posterior import regime_posterior
-from tscdl_bayes.changepoints.arhmm.substates import expand_chain, expand_initial, initial_substates
-from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
+from tscdl_bayes.changepoints.arhmm.emission import _safe_log, slds_emission
+from tscdl_bayes.changepoints.arhmm.export import ARHMMExport
+from tscdl_bayes.changepoints.arhmm.fit import ARHMMFit
+from tscdl_bayes.changepoints.arhmm.init import RegimeInit
+from tscdl_bayes.changepoints.arhmm.substates import expand_chain, expand_initial
+from tscdl_bayes.changepoints.base import ChangepointModel
 from tscdl_bayes.errors import OptionError
-from tscdl_bayes.inference.families import family_draws, family_mean, family_start
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
-from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
 from tscdl_bayes.params import Bool, Choice, Float, Int, Optional
-from tscdl_bayes.states import StateSpace, stack_windows
 
 __all__ = ["ARHMM"]
 
 
-def _fit_restart(r: int, seed: int, est: "ARHMM", space: StateSpace, steps: Steps) -> SVIFit:
-    """Restart ``r`` of the SVI fit, a job of its own (``inference.svi.best_of``): the initialisation from this
-    restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``."""
-    seed_everything(seed)
-    init = est._initial(space, seed % (2**31), restart=r)
-    ref = est._register_params(init, est._torch_dtype())
-    try:
-        fit = run_svi(
-            est._model,
-            est._guide,
-            steps.x_prev,
-            steps.x_next,
-            steps.mask,
-            loss=TraceMeanField_ELBO(),
-            num_steps=est.num_steps,
-            lr=est.lr,
-            lr_final=est.lr_final,
-            min_steps=est.min_steps,
-            rtol=est.rtol,
-            desc="SLDS SVI",
-            progress=est.progress,
-            warn=False,
-            seed=seed,
-        )
-    finally:
-        est.__dict__.pop("_ref", None)
-    fit.state = (est._unwhiten(fit.params, ref), init)
-    fit.params = {}
-    return fit
-
-
-class ARHMM(ChangepointModel):
+class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
     """Sticky HDP-HMM switching linear dynamical system (module docstring) behind the change-point contract.
 
     Parameters
@@ -326,12 +294,6 @@ class ARHMM(ChangepointModel):
             raise OptionError("rest", self.rest, "0 with substates > 1 (the pause is one dynamic)", type(self).__name__)
         return True
 
-    def _rest_sd(self, init: RegimeInit) -> np.ndarray:
-        """The pause's starting noise sd: the motions' median (per dimension) over the regimes the start uses, so it
-        starts as noisy as the data's steps (``relabel_with_rest`` then sets it from the stops it takes)."""
-        used = init.sd[init.used] if init.used.any() else init.sd
-        return np.median(used, axis=0)
-
     def _pin_rest(self, A: torch.Tensor | None, b: torch.Tensor | None):
         """With ``rest`` > 0 the last regime is a pause, x(t+1) = x(t) + w: A = I and b = 0 there (regime axis -3 of
         A, -2 of b); its noise stays learned. Otherwise A and b unchanged."""
@@ -456,325 +418,5 @@ class ARHMM(ChangepointModel):
             out[f"{site}_loc"] = (loc0 + scale0 * params[f"{site}_shift"]).detach().to(torch.float64)
         return out
 
-    # -- initialisation ---------------------------------------------------------------------------------------------
-    def _start_of(self, restart: int) -> tuple[str, int]:
-        """(start, piece length) of restart ``restart``: ``init_start`` (temporal pieces of one step), or with
-        "mixed" the cycle k-means, temporal from single steps, temporal from pairs of steps (the best ELBO over the
-        restarts is kept, so more kinds of start can only raise it)."""
-        if self.init_start not in ("kmeans", "temporal", "mixed"):
-            raise OptionError("init_start", self.init_start, "one of kmeans, temporal, mixed", type(self).__name__)
-        if self.init_start == "mixed":
-            return (("kmeans", 1), ("temporal", 1), ("temporal", 2))[restart % 3]
-        return self.init_start, 1
-
-    def _initial(self, space: StateSpace, seed: int, restart: int = 0) -> RegimeInit:
-        """The start of restart ``restart`` over all K regimes; with the pause regime the motions get K - 1, the pause
-        is appended, and it takes the stops among them (``_rest_takes_stops``)."""
-        start, chunk = self._start_of(restart)
-        win = stack_windows(space, 2, "forward")  # row t of demo i: the step x(t) -> x(t+1)
-        bounds = []
-        for i in range(len(space.states)):
-            rows = win.rows(i)
-            bounds.append((int(rows[0]), int(rows[-1]) + 1))
-        rest = self._has_rest
-        K = self.n_regimes - 1 if rest else self.n_regimes
-        if self._M > 1:
-            return initial_substates(
-                win.X, bounds, space.dim, n_regimes=K, substates=self._M,
-                regime_dwell=self.init_regime_dwell, a_scale=self.a_scale, b_scale=self.b_scale,
-                noise_floor=self.noise_floor, noise_rank=self._rank, dwell=self.init_dwell, em_iters=self.init_em_iters,
-                merge=self.init_merge, seed=seed,
-            )
-        init = initial_regimes(
-            win.X,
-            bounds,
-            space.dim,
-            n_regimes=K,
-            a_scale=self.a_scale,
-            b_scale=self.b_scale,
-            noise_floor=self.noise_floor,
-            noise_rank=self._rank,
-            dwell=self.init_dwell,
-            em_iters=self.init_em_iters,
-            merge=self.init_merge,
-            seed=seed,
-            start=start,
-            chunk=chunk,
-        )
-        if not rest:
-            return init
-        init = with_rest(init, self._rest_sd(init))
-        if self._rest_takes_stops:
-            init = relabel_with_rest(init, win.X, bounds, space.dim, dwell=self.init_dwell, a_scale=self.a_scale,
-                                     b_scale=self.b_scale, noise_floor=self.noise_floor, noise_rank=self._rank)
-        return init
-
-    def _guide_init(self, init: RegimeInit) -> dict[str, np.ndarray]:
-        """Variational parameters at the initial regimes; unused regimes at their prior. With sub-states, the
-        regime part reads the regime labels (s // M) and the dynamics part every sub-state."""
-        M = self._M
-        S, d = init.A.shape[:2]
-        K = S // M
-        if M == 1:
-            first, trans, usage = init.counts(K)
-            reg_used = init.used
-        else:
-            reg = RegimeInit(init.A, init.b, init.sd, init.W, init.used, [lab // M for lab in init.labels])
-            first, trans, _ = reg.counts(K)
-            _, _, usage = init.counts(S)
-            reg_used = init.used.reshape(K, M).any(1)
-        entries = first + trans.sum(0) - np.diag(trans) + reg_used  # how often each regime is entered
-        later = np.cumsum(entries[::-1])[::-1]
-        v_c1 = 1.0 + entries[:-1]
-        v_c0 = self.gamma + later[1:]
-        beta = stick_breaking(torch.as_tensor(v_c1 / (v_c1 + v_c0))).numpy()
-        base = np.maximum(self.alpha * beta, 1e-4)
-        used = init.used
-        n = np.maximum(usage, 1.0)
-        out = {
-            "v_c1": v_c1,
-            "v_c0": v_c0,
-            "pi0_conc": base + first,
-            "P_conc": base[None, :] + self._stickiness(K) + trans,
-            "A_loc": init.A,
-            "A_scale": np.where(used[:, None, None], np.clip(init.A_sd, 1e-5, self.a_scale), self.a_scale),
-            "b_loc": init.b,
-            "b_scale": np.where(used[:, None], np.clip(init.b_sd, 1e-5, self.b_scale), self.b_scale),
-            "sd_loc": np.where(used[:, None], np.log(np.maximum(init.sd, self.noise_floor)), math.log(self.noise_scale)),
-            # log sd given n steps: curvature 2n of the likelihood plus the prior's
-            "sd_scale": np.where(
-                used[:, None], 1.0 / np.sqrt(2.0 * n[:, None] + 1.0 / self.noise_spread**2), self.noise_spread
-            )
-            * np.ones((S, d)),
-        }
-        if M > 1:
-            rows, entry = (t.numpy() for t in self._sub_prior(torch.float64))
-            for lab in init.labels:
-                k, m = lab // M, lab % M
-                same = k[:-1] == k[1:]
-                np.add.at(rows, (k[:-1][same], m[:-1][same], m[1:][same]), 1.0)
-                enter = np.r_[True, ~same]
-                np.add.at(entry, (k[enter], m[enter]), 1.0)
-            out["R_conc"], out["e_conc"] = rows, entry
-        if self._rank:
-            out["W_loc"] = init.W
-            out["W_scale"] = np.full(init.W.shape, self.factor_scale) * np.where(used[:, None, None], 0.1, 1.0)
-        if self._learns_kappa:  # the prior's median and spread (P_conc above starts at the prior's kappa too)
-            out["kappa_loc"] = np.array(math.log(self.kappa))
-            out["kappa_scale"] = np.array(float(self.kappa_spread))
-        return out
-
     _POSITIVE = ("v_c1", "v_c0", "pi0_conc", "P_conc", "R_conc", "e_conc", "A_scale", "b_scale", "sd_scale", "W_scale",
                  "kappa_scale")
-
-    # -- fitting ----------------------------------------------------------------------------------------------------
-    def _torch_dtype(self):
-        if self.dtype not in ("float32", "float64"):
-            raise OptionError("dtype", self.dtype, "one of float32, float64", type(self).__name__)
-        return getattr(torch, self.dtype)
-
-    def fit(self, space: StateSpace) -> "ARHMM":
-        if self.n_regimes < 2:
-            raise OptionError("n_regimes", self.n_regimes, "an integer >= 2", type(self).__name__)
-        if self.emission_df > 0 and self._rank:
-            raise OptionError("emission_df", self.emission_df, '0 with noise = "lowrank" (Student-t steps are '
-                              "diagonal)", type(self).__name__)
-        start = time.perf_counter()
-        self.dim_ = space.dim
-        self.params_, self.samples_ = None, None
-        if self.inference == "svi":
-            self._fit_svi(space)
-        elif self.inference == "nuts":
-            self._fit_nuts(space)
-        else:
-            raise OptionError("inference", self.inference, "one of svi, nuts", type(self).__name__)
-        self.diagnostics_["seconds"] = time.perf_counter() - start
-        usage = np.bincount(np.concatenate(self.init_.labels) // self._M, minlength=self.n_regimes)
-        self.diagnostics_["n_regimes_init"] = int((usage > 0).sum())
-        return self
-
-    def _fit_svi(self, space: StateSpace) -> None:
-        steps = Steps.of(space, self._torch_dtype())
-        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="SLDS SVI", args=(self, space, steps))
-        self.params_, self.init_ = best.state
-        self.diagnostics_ = {
-            "inference": "svi",
-            "elbo": [[-v for v in f.losses] for f in fits],
-            "final_elbo": [-f.final_loss for f in fits],
-            "best_restart": fits.index(best),
-            "converged": bool(best.converged),
-            "steps": int(best.steps),
-            "svi_seconds": float(best.seconds),
-            "ms_per_step": 1000.0 * best.seconds / max(best.steps, 1),
-        }
-
-    def _fit_nuts(self, space: StateSpace) -> None:
-        steps = Steps.of(space, torch.float64)
-        seed = int(np.random.SeedSequence(self.random_state).generate_state(1)[0])  # random when random_state is None
-        seed_everything(seed)
-        init = self._initial(space, seed)
-        g = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in self._guide_init(init).items()}
-        values = {site: family_start(family, tuple(g[n] for n in names))
-                  for site, family, names in self._guide_sites() if all(n in g for n in names)}
-        kernel = NUTS(
-            self._model,
-            init_strategy=init_to_value(values=values),
-            max_tree_depth=self.nuts_max_tree_depth,
-            target_accept_prob=0.8,
-        )
-        mcmc = MCMC(
-            kernel,
-            num_samples=self.nuts_samples,
-            warmup_steps=self.nuts_warmup,
-            disable_progbar=not bool(self.progress),
-        )
-        start = time.perf_counter()
-        mcmc.run(steps.x_prev, steps.x_next, steps.mask)
-        seconds = time.perf_counter() - start
-        self.samples_ = {k: v.detach().to(torch.float64).clone() for k, v in mcmc.get_samples().items()}
-        self.init_ = init
-        diag = mcmc.diagnostics()
-        divergences = diag.get("divergences", {})
-        n_div = int(sum(len(v) for v in divergences.values())) if isinstance(divergences, dict) else 0
-        r_hat = [float(np.nanmax(np.asarray(d["r_hat"]))) for k, d in diag.items() if isinstance(d, dict) and "r_hat" in d]
-        self.diagnostics_ = {
-            "inference": "nuts",
-            "converged": bool(r_hat and max(r_hat) < 1.1),
-            "max_r_hat": max(r_hat) if r_hat else float("nan"),
-            "divergences": n_div,
-            "samples": int(self.nuts_samples),
-            "warmup": int(self.nuts_warmup),
-            "nuts_seconds": seconds,
-        }
-
-    # -- the globals ------------------------------------------------------------------------------------------------
-    def _check_fitted(self):
-        if getattr(self, "params_", None) is None and getattr(self, "samples_", None) is None:
-            raise RuntimeError("SLDS is not fitted: call fit(space) first")
-
-    def _draw_globals(self, n_draws: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        """S draws of the globals (float64, leading draw axis) from the guide or the NUTS samples, without Pyro."""
-        self._check_fitted()
-        S = int(n_draws)
-        if self.samples_ is not None:
-            total = next(iter(self.samples_.values())).shape[0]
-            idx = rng.choice(total, size=S, replace=S > total)
-            idx = torch.as_tensor(np.sort(idx))
-            keys = {site for site, _, _ in self._guide_sites()} | set(self._optional_sites())
-            out = {k: v[idx] for k, v in self.samples_.items() if k in keys}
-            for site in self._optional_sites():
-                out.setdefault(site, None)
-            return out
-        p = {k: v.numpy() for k, v in self.params_.items()}
-        out = {site: (family_draws(family, tuple(p[n] for n in names), S, rng) if all(n in p for n in names) else None)
-               for site, family, names in self._guide_sites()}
-        for site in self._optional_sites():
-            out.setdefault(site, None)
-        out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
-        return out
-
-    def _mean_globals(self) -> dict[str, torch.Tensor] | None:
-        """Posterior means of the globals, each with a leading draw axis of 1."""
-        if getattr(self, "samples_", None) is not None:
-            out = {k: v.mean(0, keepdim=True) for k, v in self.samples_.items()}
-            out |= {site: None for site in self._optional_sites() if site not in out}
-            out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
-            return out
-        if getattr(self, "params_", None) is None:
-            return None
-        p = self.params_
-        out = {site: family_mean(family, tuple(p[n] for n in names))
-               for site, family, names in self._guide_sites() if all(n in p for n in names)}
-        for site in self._optional_sites():
-            out.setdefault(site, None)
-        out = {k: (None if v is None else v.unsqueeze(0)) for k, v in out.items()}
-        out["A"], out["b"] = self._pin_rest(out["A"], out["b"])
-        return out
-
-    def global_draws(self, n_draws: int = 100, seed: int | None = 0) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
-        """Draws of the globals for the ArviZ export: name -> (array (S, ...), names of the non-draw dims).
-
-        A (regime, state, state_in), b and noise_sd (regime, state), noise_factor (regime, state, rank) when low
-        rank (with ``substates`` M > 1: per sub-state, dim ``substate`` of size K M, plus sub_transition
-        (regime, sub, sub_to), sub_entry (regime, sub) and substate_radius (substate)), transition (regime, regime_to), pi0 and stick_weights (regime), and per-regime summaries:
-        spectral_radius (max |eig A_k|) and dwell_time (expected steps in a visit, 1 / (1 - P_kk)). ``pi0`` is the
-        distribution of the regime one step before the first (DiscreteHMM's convention); the first step's regime is
-        distributed as pi0 P. Draws come from the mean-field guide (SVI) or from the NUTS samples.
-        """
-        g = self._draw_globals(n_draws, np.random.default_rng(seed))
-        beta = stick_breaking(g["v"])
-        eig = torch.linalg.eigvals(g["A"]).abs().amax(-1)
-        stay = torch.diagonal(g["P"], dim1=-2, dim2=-1)
-        out = {
-            "A": (g["A"].numpy(), ("regime", "state", "state_in")),
-            "b": (g["b"].numpy(), ("regime", "state")),
-            "noise_sd": (g["sd"].numpy(), ("regime", "state")),
-            "transition": (g["P"].numpy(), ("regime", "regime_to")),
-            "pi0": (g["pi0"].numpy(), ("regime",)),
-            "stick_weights": (beta.numpy(), ("regime",)),
-            "spectral_radius": (eig.numpy(), ("regime",)),
-            "dwell_time": ((1.0 / (1.0 - stay).clamp_min(1e-12)).numpy(), ("regime",)),
-        }
-        if g.get("W") is not None:
-            out["noise_factor"] = (g["W"].numpy(), ("regime", "state", "rank"))
-        if g.get("kappa") is not None:
-            out["kappa"] = (g["kappa"].numpy(), ())
-        M = self._M
-        if M > 1:  # the dynamics belong to the K·M sub-states; the per-regime summaries stay per regime
-            for name in ("A", "b", "noise_sd", "noise_factor"):
-                if name in out:
-                    out[name] = (out[name][0], ("substate",) + out[name][1][1:])
-            out["spectral_radius"] = (eig.unflatten(-1, (self.n_regimes, M)).amax(-1).numpy(), ("regime",))
-            out["substate_radius"] = (eig.numpy(), ("substate",))
-            out["sub_transition"] = (g["R"].numpy(), ("regime", "sub", "sub_to"))
-            out["sub_entry"] = (g["e"].numpy(), ("regime", "sub"))
-        return out
-
-    # -- the posterior over regime paths ----------------------------------------------------------------------------
-    def _loglik(self, g: dict, steps: Steps) -> torch.Tensor:
-        obs = slds_emission(steps.x_prev, g["A"], g["b"], g["sd"], g.get("W"), self.noise_floor, self.emission_df)
-        return obs.log_prob(steps.x_next.unsqueeze(-2))  # (S, D, Tm, K)
-
-    def posterior(self, space: StateSpace, n_draws: int = 1, seed: int | None = 0) -> RegimePosterior:
-        """Regime posterior of these demos' states (the fitted ones or new ones), averaged over draws of the globals.
-
-        For each of ``n_draws`` draws of the globals: forward-backward per demo (exact marginals p(z_t | x) and
-        p(z_t, z_{t+1} | x)) and one forward-filtering backward-sampling path. ``marginals`` and ``p_transition``
-        (1 - sum_k p(z_t = k, z_{t+1} = k | x)) average over the draws; ``map_path`` is the Viterbi path under the
-        posterior-mean globals. Frames follow the module docstring's convention: frames = 1..T-1.
-        """
-        self._check_fitted()
-        if space.dim != self.dim_:
-            raise ValueError(f"the SLDS was fitted on {self.dim_}-d states, these are {space.dim}-d")
-        S = max(1, int(n_draws))
-        rng = np.random.default_rng(seed)
-        draws = self._draw_globals(S, rng)  # first, as in global_draws: draw s of the export is the one behind path s
-        gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        steps = Steps.of(space, torch.float64)
-        K = self.n_regimes
-        post = regime_posterior(draws, self._mean_globals(), steps, self._loglik, gen, chain=self._chain,
-                                substates=self._M)
-        smoothed, stay, paths_t, best = post.smoothed, post.stay, post.paths, post.viterbi
-        loglik = post.log_likelihood * S  # summed over draws, as the diagnostics below divide by S
-        frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
-        for i, n in enumerate(steps.lengths):
-            frames.append(np.arange(1, n + 1))
-            out_paths.append(paths_t[:, i, :n].numpy())
-            p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
-            map_path.append(best[i, :n].numpy())
-            marginals.append(smoothed[i, :n].numpy())
-        diagnostics = {
-            "model": self.name,
-            "log_likelihood": (loglik / S).numpy(),
-            "n_draws": S,
-            "regimes_used_map": int(len(np.unique(np.concatenate(map_path)))),
-        }
-        return RegimePosterior(
-            frames=frames,
-            paths=out_paths,
-            p_transition=p_trans,
-            map_path=map_path,
-            n_regimes=K,
-            marginals=marginals,
-            diagnostics=diagnostics,
-        )
