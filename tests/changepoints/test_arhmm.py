@@ -458,9 +458,6 @@ def test_the_pause_regime_is_pinned_and_cheap_to_enter():
     np.testing.assert_array_equal(clone.posterior(space, 4, seed=3).paths[0], model.posterior(space, 4, seed=3).paths[0])
     with pytest.raises(OptionError, match="rest"):
         ARHMM(rest=1.0, substates=2, num_steps=5, progress=False).fit(space)
-    old = ARHMM(n_regimes=3)
-    del old.__dict__["rest"]  # a fit.pkl written before the option existed
-    assert pickle.loads(pickle.dumps(old)).rest == 0.0
 
 
 # -- learned stickiness and Student-t steps (issue 9's "learned stickiness and Student-t emissions") ---------------

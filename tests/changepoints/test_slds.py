@@ -437,13 +437,6 @@ def test_the_rest_regime_is_a_cheap_pause_with_fixed_dynamics():
     assert np.array_equal(again, model.posterior(space, n_draws=4, seed=3).paths[0])
 
 
-def test_an_old_slds_pickle_without_the_rest_option_reads_no_rest():
-    model = SLDS(n_regimes=3)
-    del model.__dict__["rest"]  # a fit.pkl written before the option existed
-    clone = pickle.loads(pickle.dumps(model))
-    assert clone.rest == 0.0 and np.array_equal(clone._stickiness(3), 50.0 * np.eye(3))
-
-
 def test_restarts_start_the_sensor_noise_below_its_second_difference_bound():
     """The second differences hold the process noise too, so their sensor-noise estimate is an upper bound: restart
     k starts r at (1, 0.3, 0.1)[k % 3] times it (floored), the rest of the start unchanged by the scale."""

@@ -121,18 +121,8 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
 
     name = "arhmm"
 
-    #: fits pickled before the option existed (and the SLDS, which inherits it) have one dynamic per regime, and
-    #: read the sub-state keywords' defaults (``get_params`` of an old fit.pkl names them all)
-    substates = 1
-    sub_alpha = 1.0
-    sub_kappa = 0.0
-    init_regime_dwell = 30.0
-    init_start = "kmeans"  # (likewise for the start, stop 17)
-    rest = 0.0  # (and for the pause regime, stop 18 for the SLDS, stop 19 here)
-    kappa_spread = 0.0  # (and for the learned stickiness and the Student-t steps, stop 21)
-    emission_df = 0.0
     #: with the pause regime, the start gives it the steps it explains at least as well as their own motion regime
-    #: does (``arhmm.init.relabel_with_rest``); the SLDS keeps its stop-18 start, the pause unused at first
+    #: does (``arhmm.init.relabel_with_rest``); the SLDS's start leaves the pause unused
     _rest_takes_stops = True
 
     param_specs = {

@@ -183,7 +183,7 @@ class SLDS(ARHMM):
         return run(y, frame_mask, first_step_logits(pi0, P), _safe_log(P), A, b, self._noise_cov(sd, W), C=C, d=dvec,
                    **kw)
 
-    _rest_takes_stops = False  # (stop 18's start: the pause starts unused, its process noise at the prior's centre)
+    _rest_takes_stops = False  # the pause starts unused, its process noise at the prior's centre
 
     def _rest_sd(self, init) -> float:
         """The pause's starting process-noise sd: the prior's centre (the sensor noise is apart here)."""
