@@ -18,6 +18,7 @@ allowed. A class whose module cannot hold its specs can be given them by name wi
 from __future__ import annotations
 
 import copy
+import functools
 import inspect
 import math
 from collections.abc import Sequence
@@ -28,7 +29,7 @@ from tscdl_bayes.errors import InputError, OptionError
 
 __all__ = [
     "Spec", "Int", "Float", "Bool", "Str", "Choice", "Optional", "OneOf", "Pair", "Anything",
-    "specs_of", "register_specs", "check_value", "Parameterised",
+    "specs_of", "register_specs", "check_value", "Parameterised", "inherit_keywords",
 ]
 
 
@@ -339,3 +340,36 @@ class Parameterised:
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+
+def inherit_keywords(base: type, drop: Sequence[str] = ()):
+    """Decorate a subclass's ``__init__(self, *, <its own keywords>, **inherited)`` that hands ``inherited`` to
+    ``base.__init__``, so that the base's keywords and defaults are declared once, in the base.
+
+    The signature :class:`Parameterised` reads (``param_names``, ``param_defaults``, ``get_params``, ``clone``)
+    becomes the base's keyword-only arguments less ``drop``, in the base's order, then the subclass's own; an own
+    keyword named as one of the base's replaces its default in place. Any other keyword is a TypeError, as with a
+    written-out signature.
+    """
+    dropped = frozenset(drop)
+
+    def decorate(init):
+        sig = inspect.signature(init)
+        own = {p.name: p for p in sig.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY}
+        inherited = [p for p in inspect.signature(base.__init__).parameters.values()
+                     if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name not in dropped]
+        names = {p.name for p in inherited}
+        keywords = [own.get(p.name, p) for p in inherited] + [p for name, p in own.items() if name not in names]
+        allowed = frozenset(p.name for p in keywords)
+
+        @functools.wraps(init)
+        def __init__(self, **kwargs):
+            for key in kwargs:
+                if key not in allowed:
+                    raise TypeError(f"{init.__qualname__}() got an unexpected keyword argument {key!r}")
+            init(self, **kwargs)
+
+        __init__.__signature__ = sig.replace(parameters=[next(iter(sig.parameters.values())), *keywords])
+        return __init__
+
+    return decorate

@@ -314,6 +314,22 @@ def test_pickles_and_is_deterministic(fitted):
     assert type(clone).__module__ == "tscdl_bayes.changepoints.slds.model"
 
 
+def test_the_shared_keywords_and_their_defaults_are_the_arhmms():
+    """The SLDS declares only its own keywords; the rest, with their defaults, are the AR-HMM's (less its
+    AR-HMM-only options), and get_params / clone round-trip them."""
+    ours, theirs = SLDS.param_defaults(), ARHMM.param_defaults()
+    shared = set(theirs) - set(SLDS._ARHMM_ONLY)
+    assert shared <= set(ours) and not set(SLDS._ARHMM_ONLY) & set(ours)
+    assert {k: ours[k] for k in shared - {"dtype"}} == {k: theirs[k] for k in shared - {"dtype"}}
+    assert ours["dtype"] == "float64" and ours["filter"] == "imm"
+    model = SLDS(n_regimes=4, rest=1.0, latent_dim=1, init_start="mixed")
+    assert model.clone().get_params() == model.get_params() == SLDS(**model.get_params()).get_params()
+    assert model.kappa_spread == 0.0 and model.substates == 1  # the AR-HMM-only options at their defaults
+    for key in (*SLDS._ARHMM_ONLY, "bogus"):
+        with pytest.raises(TypeError, match=key):
+            SLDS(**{key: 1})
+
+
 def test_new_demos_of_other_width_are_refused(fitted):
     _, _, model = fitted
     with pytest.raises(ValueError, match="2-d"):

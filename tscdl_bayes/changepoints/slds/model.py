@@ -51,7 +51,7 @@ from tscdl_bayes.changepoints.slds.inference import gpb2_filter, imm_filter, pai
 from tscdl_bayes.inference.hmm import hmm_sample_paths, hmm_smoother, hmm_viterbi
 from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_breaking
 from tscdl_bayes.errors import OptionError
-from tscdl_bayes.params import Choice, Float, Int
+from tscdl_bayes.params import Choice, Float, Int, inherit_keywords
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["SLDS", "frames_of"]
@@ -70,8 +70,8 @@ class SLDS(ARHMM):
     """Switching linear dynamical system with a latent state (module docstring) behind the change-point contract.
 
     Parameters: those of :class:`~tscdl_bayes.changepoints.arhmm.ARHMM` (the regime prior, the dynamics prior, the
-    SVI schedule and initialisation, NUTS), where ``noise_scale``/``noise_spread``/``noise`` now describe the
-    *process* noise Q_k, plus
+    SVI schedule and initialisation, NUTS), with their defaults there, less the AR-HMM-only ``_ARHMM_ONLY``; here
+    ``noise_scale``/``noise_spread``/``noise`` describe the *process* noise Q_k and ``dtype`` defaults to float64. Plus
 
     obs_noise_scale, obs_noise_spread : LogNormal prior of the per-dimension sensor-noise sd r (median, log-sd)
     obs_noise_floor : sd added in quadrature to r
@@ -101,21 +101,14 @@ class SLDS(ARHMM):
         "filter": Choice("imm", "gpb2"), "svi_block": Int(lo=1), "svi_burn_in": Int(lo=0),
     }
 
+    #: the AR-HMM keywords the SLDS does not take: its Kalman filters need Gaussian steps, a fixed stickiness and one
+    #: dynamic per regime
+    _ARHMM_ONLY = ("kappa_spread", "emission_df", "substates", "sub_alpha", "sub_kappa", "init_regime_dwell")
+
+    @inherit_keywords(ARHMM, drop=_ARHMM_ONLY)
     def __init__(
         self,
         *,
-        n_regimes: int = 10,
-        noise: str = "diag",
-        noise_rank: int = 2,
-        gamma: float = 2.0,
-        alpha: float = 5.0,
-        kappa: float = 50.0,
-        a_scale: float = 0.05,
-        b_scale: float = 1.0,
-        noise_scale: float = 0.1,
-        noise_spread: float = 1.5,
-        noise_floor: float = 1e-3,
-        factor_scale: float = 0.1,
         obs_noise_scale: float = 0.1,
         obs_noise_spread: float = 1.5,
         obs_noise_floor: float = 1e-3,
@@ -125,34 +118,10 @@ class SLDS(ARHMM):
         filter: str = "imm",
         svi_block: int = 10,
         svi_burn_in: int = 4,
-        rest: float = 0.0,
-        inference: str = "svi",
-        num_steps: int = 1000,
-        lr: float = 0.05,
-        lr_final: float = 0.005,
-        min_steps: int = 200,
-        rtol: float = 1e-4,
-        restarts: int = 3,
-        init_dwell: float = 10.0,
-        init_em_iters: int = 5,
-        init_merge: bool = True,
-        init_start: str = "kmeans",
-        nuts_samples: int = 200,
-        nuts_warmup: int = 200,
-        nuts_max_tree_depth: int = 8,
         dtype: str = "float64",
-        progress: bool | None = None,
-        random_state: int | None = 0,
+        **arhmm,
     ):
-        super().__init__(
-            n_regimes=n_regimes, noise=noise, noise_rank=noise_rank, gamma=gamma, alpha=alpha, kappa=kappa,
-            rest=rest, a_scale=a_scale, b_scale=b_scale, noise_scale=noise_scale, noise_spread=noise_spread,
-            noise_floor=noise_floor, factor_scale=factor_scale, inference=inference, num_steps=num_steps, lr=lr,
-            lr_final=lr_final, min_steps=min_steps, rtol=rtol, restarts=restarts, init_dwell=init_dwell,
-            init_em_iters=init_em_iters, init_merge=init_merge, init_start=init_start, nuts_samples=nuts_samples,
-            nuts_warmup=nuts_warmup,
-            nuts_max_tree_depth=nuts_max_tree_depth, dtype=dtype, progress=progress, random_state=random_state,
-        )
+        super().__init__(dtype=dtype, **arhmm)
         self.obs_noise_scale = obs_noise_scale
         self.obs_noise_spread = obs_noise_spread
         self.obs_noise_floor = obs_noise_floor
