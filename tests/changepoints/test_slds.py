@@ -14,13 +14,8 @@ import torch
 
 from tscdl_bayes.changepoints.arhmm import ARHMM, Steps, first_step_logits, slds_emission
 from tscdl_bayes.changepoints.slds import SLDS
-from tscdl_bayes.changepoints.slds.inference import (
-    gpb2_filter,
-    imm_filter,
-    kalman_log_likelihood,
-    kalman_update,
-    pairwise_chain,
-)
+from tscdl_bayes.changepoints.slds.inference import gpb2_filter, imm_filter, pairwise_chain
+from tscdl_bayes.changepoints.slds.kalman import kalman_log_likelihood, kalman_update
 from tscdl_bayes.data.synthetic_slds import make_slds
 from tscdl_bayes.inference.hmm import hmm_smoother
 from tscdl_bayes.states import build_states
@@ -105,7 +100,7 @@ def test_kalman_log_likelihood_is_the_joint_gaussian_density():
 
 
 def test_sequential_and_joint_kalman_updates_agree():
-    from tscdl_bayes.changepoints.slds.inference import _kalman_update_joint
+    from tscdl_bayes.changepoints.slds.kalman import _kalman_update_joint
 
     g = torch.Generator().manual_seed(0)
     m, n = 3, 4

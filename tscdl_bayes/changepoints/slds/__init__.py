@@ -1,5 +1,6 @@
 """The switching linear dynamical system: ``model.py`` (the Pyro model and its change-point class), ``inference.py``
-(pure torch switching Kalman filters: GPB2, IMM, and the exact Kalman filter of one regime path).
+(pure torch switching Kalman filters: GPB2, IMM, the GPB2 regime chain) and ``kalman.py`` (the Kalman steps of one
+Gaussian, and the exact Kalman filter of one regime path).
 
 The class lives in :mod:`tscdl_bayes.changepoints.slds.model` (its pickles name that module), so the old path
 ``tscdl_bayes.changepoints.slds.SLDS`` of pre-rename AR-HMM fits stays unambiguous (see ``segmenter.load_fitted``).

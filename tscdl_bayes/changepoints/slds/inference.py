@@ -20,8 +20,7 @@ pairwise marginals, FFBS path draws and Viterbi exactly as for the AR-HMM, and t
 IMM filter's weights and marginal likelihood. As R -> 0 every Gaussian collapses onto y(t) and e[t, k] becomes the
 AR-HMM's log N(y(t+1); A_k y(t) + b_k, Q_k): the two models then agree exactly.
 
-:func:`kalman_log_likelihood` is the exact log p(y | z) for one given regime path (a Kalman filter with
-time-varying parameters); summed over every path it is the brute-force reference of ``tests/changepoints``.
+The Kalman steps of one Gaussian (prediction, measurement update) are in :mod:`~tscdl_bayes.changepoints.slds.kalman`.
 
 Shapes: ``...`` is any batch shape (draws of the globals), D demos, T frames, K regimes, m latent and n observed
 dimensions. Demos of different lengths are padded at the end; ``mask`` (D, T) is True on real frames, and a padded
@@ -30,14 +29,13 @@ step leaves the filter unchanged (e = 0 there).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import torch
 
-__all__ = ["IMMFilter", "imm_filter", "GPB2Filter", "gpb2_filter", "pairwise_chain", "kalman_log_likelihood", "kalman_update"]
+from tscdl_bayes.changepoints.slds.kalman import _batch_last_update, _predict, kalman_update
 
-_LOG_2PI = math.log(2.0 * math.pi)
+__all__ = ["IMMFilter", "imm_filter", "GPB2Filter", "gpb2_filter", "pairwise_chain"]
 
 
 class IMMFilter(NamedTuple):
@@ -51,78 +49,6 @@ class IMMFilter(NamedTuple):
     emissions: torch.Tensor
     log_marginal: torch.Tensor
     log_first: torch.Tensor
-
-
-def _observe(mean, cov, C, d):
-    """The predictive of y given s ~ N(mean, cov): (C mean + d, C cov C'); C None means the identity."""
-    if C is None:
-        y_mean, y_cov, cross = mean, cov, cov
-    else:
-        cross = cov @ C.transpose(-1, -2)  # cov C'
-        y_mean = (C @ mean.unsqueeze(-1)).squeeze(-1)
-        y_cov = C @ cross
-    if d is not None:
-        y_mean = y_mean + d
-    return y_mean, y_cov, cross
-
-
-def kalman_update(mean, cov, y, C, d, R):
-    """One Kalman measurement update of s ~ N(mean, cov) by y = C s + d + v, v ~ N(0, diag(R)).
-
-    mean (..., m), cov (..., m, m), y (..., n), C (..., n, m) or None (identity), d (..., n) or None, R (..., n).
-    Returns (posterior mean, posterior cov (symmetrised), log N(y; C mean + d, C cov C' + R)).
-    With R diagonal the n observed coordinates can be absorbed one at a time (sequential processing, exact): n
-    scalar updates of cheap elementwise ops, much faster than batched LAPACK calls on small matrices. Wide
-    observations (n > 8) take one Cholesky update instead.
-    """
-    if y.shape[-1] > _SEQUENTIAL_MAX:
-        return _kalman_update_joint(mean, cov, y, C, d, R)
-    n = y.shape[-1]
-    loglik = 0.0
-    for j in range(n):
-        if C is None:
-            Pc = cov[..., :, j]
-            pred = mean[..., j]
-        else:
-            c = C[..., j, :]
-            Pc = (cov * c.unsqueeze(-2)).sum(-1)
-            pred = (c * mean).sum(-1)
-        s = (Pc[..., j] if C is None else (c * Pc).sum(-1)) + R[..., j]
-        resid = y[..., j] - pred - (0.0 if d is None else d[..., j])
-        gain = Pc / s.unsqueeze(-1)
-        mean = mean + gain * resid.unsqueeze(-1)
-        cov = cov - gain.unsqueeze(-1) * Pc.unsqueeze(-2)
-        loglik = loglik - 0.5 * (resid * resid / s + s.log() + _LOG_2PI)
-    cov = 0.5 * (cov + cov.transpose(-1, -2))
-    return mean, cov, loglik
-
-
-_SEQUENTIAL_MAX = 8
-
-
-def _kalman_update_joint(mean, cov, y, C, d, R):
-    """:func:`kalman_update` by one Cholesky factorisation of the innovation covariance (Joseph form)."""
-    y_mean, y_cov, cross = _observe(mean, cov, C, d)
-    S = y_cov + torch.diag_embed(R)
-    L = torch.linalg.cholesky(S)
-    resid = (y - y_mean).unsqueeze(-1)
-    white = torch.linalg.solve_triangular(L, resid, upper=False)
-    loglik = -0.5 * (white.squeeze(-1) ** 2).sum(-1) - L.diagonal(dim1=-2, dim2=-1).log().sum(-1) - 0.5 * y.shape[-1] * _LOG_2PI
-    gain = torch.cholesky_solve(cross.transpose(-1, -2), L).transpose(-1, -2)  # cov C' S^-1, (..., m, n)
-    new_mean = mean + (gain @ resid).squeeze(-1)
-    m = mean.shape[-1]
-    eye = torch.eye(m, dtype=mean.dtype, device=mean.device)
-    IKC = eye - (gain if C is None else gain @ C)
-    new_cov = IKC @ cov @ IKC.transpose(-1, -2) + (gain * R.unsqueeze(-2)) @ gain.transpose(-1, -2)
-    new_cov = 0.5 * (new_cov + new_cov.transpose(-1, -2))
-    return new_mean, new_cov, loglik
-
-
-def _predict(mean, cov, A, b, Q):
-    """s' = A s + b + w, w ~ N(0, Q): (A mean + b, A cov A' + Q)."""
-    mean = (A @ mean.unsqueeze(-1)).squeeze(-1) + b
-    cov = A @ cov @ A.transpose(-1, -2) + Q
-    return mean, cov
 
 
 def _filter_inputs(y, mask, log_first, log_trans, A, R, s0_mean, s0_cov, first_per_demo):
@@ -326,34 +252,6 @@ def _moment_map(A, b, Q):
     return G, h
 
 
-def _batch_last_update(mean, cov, y, C, d, R):
-    """:func:`kalman_update` with the batch last: mean (..., m, N), cov (..., m, m, N), y (n, N) (or broadcastable),
-    C (..., n, m, 1) or None (identity), d (..., n, 1) or None, R (..., n, 1). n scalar updates (exact for diagonal
-    R), each the rank-one downdate cov - g g' with g = cov c / sqrt(c' cov c + R_j), which keeps cov exactly
-    symmetric. Returns (mean, cov, log N(y; C mean + d, C cov C' + R)) with the last of shape (..., N)."""
-    n = y.shape[-2]
-    loglik = 0.0
-    for j in range(n):
-        if C is None:
-            Pc = cov[..., j, :]  # cov c for c = e_j: (..., m, N)
-            s = Pc[..., j, :] + R[..., j, :]
-            resid = y[..., j, :] - mean[..., j, :]
-        else:
-            c = C[..., j, :, :]  # (..., m, 1)
-            Pc = (cov * c.unsqueeze(-3)).sum(-2)
-            s = (c * Pc).sum(-2) + R[..., j, :]
-            resid = y[..., j, :] - (c * mean).sum(-2)
-        if d is not None:
-            resid = resid - d[..., j, :]
-        w = s.rsqrt()
-        g = Pc * w.unsqueeze(-2)
-        white = resid * w
-        mean = mean + g * white.unsqueeze(-2)
-        cov = cov - g.unsqueeze(-2) * g.unsqueeze(-3)
-        loglik = loglik + (w.log() - 0.5 * white * white)
-    return mean, cov, loglik - 0.5 * n * _LOG_2PI
-
-
 class GPB2Filter(NamedTuple):
     """What :func:`gpb2_filter` returns.
 
@@ -446,24 +344,3 @@ def pairwise_chain(log_first, log_trans, first, pairwise):
     ll = ll + torch.cat([rows, torch.zeros_like(first).unsqueeze(-2)], dim=-2)
     init = (log_first - log_first.logsumexp(-1, keepdim=True)).unsqueeze(-2).expand(first.shape)
     return init, psi - rows.unsqueeze(-1), ll
-
-
-def kalman_log_likelihood(y, path, A, b, Q, R, C=None, d=None, s0_mean=None, s0_cov=None) -> torch.Tensor:
-    """Exact log p(y(0..T-1) | z = path) for one demo: a Kalman filter whose step t uses regime path[t].
-
-    y (T, n); path (..., T-1) int; A (K, m, m); b (K, m); Q (K, m, m); R (n,); C (n, m) or None; d (n,) or None.
-    Batched over the leading shape of ``path`` (e.g. every path of a brute-force enumeration). Returns (...).
-    """
-    T, n = y.shape
-    m = A.shape[-1]
-    lead = path.shape[:-1]
-    dt = A.dtype
-    mean = (torch.zeros(m, dtype=dt) if s0_mean is None else s0_mean).expand(lead + (m,))
-    cov = (torch.eye(m, dtype=dt) if s0_cov is None else s0_cov).expand(lead + (m, m))
-    mean, cov, total = kalman_update(mean, cov, y[0].to(dt).expand(lead + (n,)), C, d, R)
-    for t in range(T - 1):
-        k = path[..., t]
-        mean, cov = _predict(mean, cov, A[k], b[k], Q[k])
-        mean, cov, ll = kalman_update(mean, cov, y[t + 1].to(dt).expand(lead + (n,)), C, d, R)
-        total = total + ll
-    return total
