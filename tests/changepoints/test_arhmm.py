@@ -460,7 +460,7 @@ def test_the_pause_regime_is_pinned_and_cheap_to_enter():
         ARHMM(rest=1.0, substates=2, num_steps=5, progress=False).fit(space)
 
 
-# -- learned stickiness and Student-t steps (issue 9's "learned stickiness and Student-t emissions") ---------------
+# -- learned stickiness and Student-t steps --------------------------------------------------------------------------
 def test_learned_kappa_has_a_posterior_that_the_data_move_and_the_export_holds(rotational):
     """kappa ~ LogNormal(log 5, 1): with 3 switches in 130-170 steps per demo the rows are far stickier than a median
     of 5 says, and the posterior over kappa moves up; its draws are exported as ``kappa``."""

@@ -388,7 +388,7 @@ def test_a_low_dimensional_latent_state_for_wide_observations():
 
 
 def test_exported_globals_are_the_draws_behind_the_paths(fitted):
-    """Joint draws (issue 12): draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
+    """Joint draws: draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
     posterior() sampled path s from. The GPB2 chain rebuilt from the exported globals alone, sampled with the
     posterior's own generator protocol, gives every draw's path, and so its transitions, back exactly."""
     from tscdl_bayes.changepoints.slds.model import frames_of

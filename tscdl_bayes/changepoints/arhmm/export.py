@@ -74,7 +74,8 @@ class ARHMMExport:
 
         A (regime, state, state_in), b and noise_sd (regime, state), noise_factor (regime, state, rank) when low
         rank (with ``substates`` M > 1: per sub-state, dim ``substate`` of size K M, plus sub_transition
-        (regime, sub, sub_to), sub_entry (regime, sub) and substate_radius (substate)), transition (regime, regime_to), pi0 and stick_weights (regime), and per-regime summaries:
+        (regime, sub, sub_to), sub_entry (regime, sub) and substate_radius (substate)), transition
+        (regime, regime_to), pi0 and stick_weights (regime), kappa () when learned, and per-regime summaries:
         spectral_radius (max |eig A_k|) and dwell_time (expected steps in a visit, 1 / (1 - P_kk)). ``pi0`` is the
         distribution of the regime one step before the first (DiscreteHMM's convention); the first step's regime is
         distributed as pi0 P. Draws come from the mean-field guide (SVI) or from the NUTS samples.

@@ -3,7 +3,8 @@
 Gaussian, and the exact Kalman filter of one regime path).
 
 The class lives in :mod:`tscdl_bayes.changepoints.slds.model` (its pickles name that module), so the old path
-``tscdl_bayes.changepoints.slds.SLDS`` of pre-rename AR-HMM fits stays unambiguous (see ``segmenter.load_fitted``).
+``tscdl_bayes.changepoints.slds.SLDS`` of AR-HMM fits saved before its rename (2026-12-16) stays unambiguous (see
+``segmenter.load_fitted``).
 """
 
 from tscdl_bayes.changepoints.slds.model import SLDS
