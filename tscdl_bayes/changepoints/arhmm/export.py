@@ -3,8 +3,8 @@
 :class:`ARHMMExport` is the export layer of :class:`~tscdl_bayes.changepoints.arhmm.model.ARHMM` (a mixin; the SLDS
 inherits it): draws of the globals from the mean-field guide (SVI) or the NUTS samples, without Pyro; the ArviZ
 export's named arrays (``global_draws``); and ``posterior``, the regime posterior of any demos' states
-(:func:`tscdl_bayes.changepoints.arhmm.posterior.regime_posterior` per draw). It reads the model layer's
-``_guide_sites``, ``_optional_sites``, ``_pin_rest`` and ``_chain``.
+(:func:`tscdl_bayes.changepoints.arhmm.posterior.regime_posterior` per draw). It uses the model layer's options
+and methods (``_guide_sites``, ``_optional_sites``, ``_pin_rest``, ``_chain``).
 """
 
 from __future__ import annotations

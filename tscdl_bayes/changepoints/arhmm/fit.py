@@ -2,10 +2,11 @@
 
 :class:`ARHMMFit` is the fitting layer of :class:`~tscdl_bayes.changepoints.arhmm.model.ARHMM` (a mixin; the SLDS
 inherits it): where each restart starts (k-means or temporal merges, least squares, sticky hard EM and evidence
-merges, :mod:`tscdl_bayes.changepoints.arhmm.init`; the two-level start of :mod:`~.substates`), the mean-field
-guide's parameters at that start, and the SVI (:mod:`tscdl_bayes.inference.svi`: restarts as jobs, the best final
-ELBO kept) and NUTS drivers. It reads the model layer's ``_model``, ``_guide``, ``_guide_sites``,
-``_register_params`` and ``_unwhiten``.
+merges, :mod:`tscdl_bayes.changepoints.arhmm.init`; the two-level start of
+:mod:`tscdl_bayes.changepoints.arhmm.substates`), the mean-field guide's parameters at that start, and the SVI
+(:mod:`tscdl_bayes.inference.svi`: restarts as jobs, the best final ELBO kept) and NUTS drivers. It uses the model
+layer's options and methods (``_model``, ``_guide``, ``_guide_sites``, ``_register_params``, ``_unwhiten``, the
+prior's ``_stickiness`` and ``_sub_prior``).
 """
 
 from __future__ import annotations
