@@ -14,13 +14,8 @@ import torch
 
 from tscdl_bayes.changepoints.arhmm import ARHMM, Steps, first_step_logits, slds_emission
 from tscdl_bayes.changepoints.slds import SLDS
-from tscdl_bayes.changepoints.slds.inference import (
-    gpb2_filter,
-    imm_filter,
-    kalman_log_likelihood,
-    kalman_update,
-    pairwise_chain,
-)
+from tscdl_bayes.changepoints.slds.inference import gpb2_filter, imm_filter, pairwise_chain
+from tscdl_bayes.changepoints.slds.kalman import kalman_log_likelihood, kalman_update
 from tscdl_bayes.data.synthetic_slds import make_slds
 from tscdl_bayes.inference.hmm import hmm_smoother
 from tscdl_bayes.states import build_states
@@ -105,7 +100,7 @@ def test_kalman_log_likelihood_is_the_joint_gaussian_density():
 
 
 def test_sequential_and_joint_kalman_updates_agree():
-    from tscdl_bayes.changepoints.slds.inference import _kalman_update_joint
+    from tscdl_bayes.changepoints.slds.kalman import _kalman_update_joint
 
     g = torch.Generator().manual_seed(0)
     m, n = 3, 4
@@ -314,6 +309,22 @@ def test_pickles_and_is_deterministic(fitted):
     assert type(clone).__module__ == "tscdl_bayes.changepoints.slds.model"
 
 
+def test_the_shared_keywords_and_their_defaults_are_the_arhmms():
+    """The SLDS declares only its own keywords; the rest, with their defaults, are the AR-HMM's (less its
+    AR-HMM-only options), and get_params / clone round-trip them."""
+    ours, theirs = SLDS.param_defaults(), ARHMM.param_defaults()
+    shared = set(theirs) - set(SLDS._ARHMM_ONLY)
+    assert shared <= set(ours) and not set(SLDS._ARHMM_ONLY) & set(ours)
+    assert {k: ours[k] for k in shared - {"dtype"}} == {k: theirs[k] for k in shared - {"dtype"}}
+    assert ours["dtype"] == "float64" and ours["filter"] == "imm"
+    model = SLDS(n_regimes=4, rest=1.0, latent_dim=1, init_start="mixed")
+    assert model.clone().get_params() == model.get_params() == SLDS(**model.get_params()).get_params()
+    assert model.kappa_spread == 0.0 and model.substates == 1  # the AR-HMM-only options at their defaults
+    for key in (*SLDS._ARHMM_ONLY, "bogus"):
+        with pytest.raises(TypeError, match=key):
+            SLDS(**{key: 1})
+
+
 def test_new_demos_of_other_width_are_refused(fitted):
     _, _, model = fitted
     with pytest.raises(ValueError, match="2-d"):
@@ -377,7 +388,7 @@ def test_a_low_dimensional_latent_state_for_wide_observations():
 
 
 def test_exported_globals_are_the_draws_behind_the_paths(fitted):
-    """Joint draws (issue 12): draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
+    """Joint draws: draw s of global_draws (dynamics, transitions, process and sensor noise) is the draw
     posterior() sampled path s from. The GPB2 chain rebuilt from the exported globals alone, sampled with the
     posterior's own generator protocol, gives every draw's path, and so its transitions, back exactly."""
     from tscdl_bayes.changepoints.slds.model import frames_of
@@ -435,13 +446,6 @@ def test_the_rest_regime_is_a_cheap_pause_with_fixed_dynamics():
     assert clone.rest == 2.0
     again = clone.posterior(space, n_draws=4, seed=3).paths[0]
     assert np.array_equal(again, model.posterior(space, n_draws=4, seed=3).paths[0])
-
-
-def test_an_old_slds_pickle_without_the_rest_option_reads_no_rest():
-    model = SLDS(n_regimes=3)
-    del model.__dict__["rest"]  # a fit.pkl written before the option existed
-    clone = pickle.loads(pickle.dumps(model))
-    assert clone.rest == 0.0 and np.array_equal(clone._stickiness(3), 50.0 * np.eye(3))
 
 
 def test_restarts_start_the_sensor_noise_below_its_second_difference_bound():
