@@ -11,6 +11,7 @@ import pytest
 from tscdl_bayes.cli import main as cli
 from tscdl_bayes.config import load_model
 from tscdl_bayes.data.synthetic import synthesize
+from tscdl_bayes.errors import InputError
 from tscdl_bayes.metrics import boundary_scores_many
 
 
@@ -61,28 +62,23 @@ def test_cli_run_and_segment_with_arhmm(tmp_path):
 OLD_FIT = Path(__file__).parent / "fixtures" / "arhmm_fit_format1.pkl"
 
 
-def test_an_old_slds_fit_loads_as_the_arhmm_and_segments(tmp_path):
-    """fit.pkl of the AR-HMM from before the rename (class path tscdl_bayes.changepoints.slds.SLDS, format 1;
-    made by ``tscdl run --model slds --set changepoints.num_steps=50 --draws 20 --synthetic-demos 3`` at 37eb0c5)."""
-    from tscdl_bayes.changepoints.arhmm import ARHMM
+def test_a_fit_of_an_older_format_asks_for_a_new_run(tmp_path, capsys):
+    """fit.pkl of the AR-HMM in fit format 1 (class path tscdl_bayes.changepoints.slds.SLDS; made by ``tscdl run
+    --model slds --set changepoints.num_steps=50 --draws 20 --synthetic-demos 3`` at 37eb0c5) is one InputError
+    naming the file, the problem and the fix, exit code 2 from ``tscdl segment``."""
     from tscdl_bayes.segmenter import load_fitted
 
-    seg = load_fitted(OLD_FIT)
-    assert isinstance(seg.changepoints_, ARHMM)
-    assert seg.model_name == "arhmm"
+    with pytest.raises(InputError) as exc:
+        load_fitted(OLD_FIT)
+    msg = str(exc.value)
+    assert msg.startswith(str(OLD_FIT)) and "fit format 2" in msg and "re-run 'tscdl run'" in msg and "\n" not in msg
     fit_dir = tmp_path / "fit"
     fit_dir.mkdir()
     (fit_dir / "fit.pkl").write_bytes(OLD_FIT.read_bytes())
     new = tmp_path / "new"
     assert cli(["synth", str(new), "--demos", "2", "--seed", "7", "--control-noise", "0.01"]) == 0
-    assert cli(["segment", str(new), "--fit", str(fit_dir), "--out", str(tmp_path / "seg")]) == 0
-    assert (tmp_path / "seg" / "frames.csv").read_text().startswith("demo,frame,regime,p_transition")
-
-
-def test_a_fit_naming_a_class_that_no_longer_exists_asks_for_a_refit(tmp_path, capsys):
-    data = OLD_FIT.read_bytes().replace(b"RegimeInit", b"RegimeGone")  # the same length: the pickle stays valid
-    (tmp_path / "fit.pkl").write_bytes(data)
-    assert cli(["segment", str(tmp_path), "--fit", str(tmp_path), "--out", str(tmp_path / "seg")]) == 2
+    capsys.readouterr()
+    assert cli(["segment", str(new), "--fit", str(fit_dir), "--out", str(tmp_path / "seg")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "refit" in err[0] and "older tscdl-bayes" in err[0], err
+    assert len(err) == 1 and str(fit_dir / "fit.pkl") in err[0] and "re-run 'tscdl run'" in err[0], err
     assert not (tmp_path / "seg").exists()

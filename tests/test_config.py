@@ -231,6 +231,18 @@ def test_bayesian_classes_take_their_presets_defaults():
         BayesianTSC(not_a_parameter=1)
 
 
+def test_a_named_models_preset_starts_from_the_catalog(tmp_path):
+    """The presets of the named models start from tscdl_bayes.catalog, as the classes do; the file overrides."""
+    path = tmp_path / "arhmm.toml"
+    path.write_text('[changepoints]\nmodel = "arhmm"\nrestarts = 2\n[posterior]\nn_draws = 50\n')
+    seg = load_model(path).build()
+    assert seg.changepoints.restarts == 2 and seg.changepoints.init_start == "mixed"  # the file; the catalog
+    assert seg.n_draws == 50 and seg.min_gap == 3 and seg.model_name == "arhmm"
+    path.write_text('[changepoints]\nmodel = "point"\n')  # another model under that name takes nothing of it
+    seg = load_model(path).build()
+    assert seg.n_draws == 1 and seg.min_gap == 0
+
+
 def test_segmenters_never_read_presets():
     """Imports run one way: config -> segmenter."""
     import ast

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from tscdl_bayes.config import CHANGEPOINT_MODELS, CLUSTERERS, ModelPreset, _load_class, spec_for
+from tscdl_bayes.catalog import load_class as _load_class
+from tscdl_bayes.config import CHANGEPOINT_MODELS, CLUSTERERS, ModelPreset, spec_for
 from tscdl_bayes.errors import InputError, OptionError
 from tscdl_bayes.params import Float, Int, Parameterised, specs_of
 from tscdl_bayes.segmenter import TSCDL, Segmenter

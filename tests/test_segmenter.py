@@ -203,15 +203,22 @@ def test_saved_fit_holds_no_training_states(fitted, tmp_path):
     assert len(seg.space_.states) == N_DEMOS  # the in-memory segmenter keeps its states
 
 
-def test_load_fitted_errors(tmp_path):
+def test_load_fitted_errors(fitted, tmp_path):
     with pytest.raises(InputError, match="no saved fit"):
         load_fitted(tmp_path)
-    (tmp_path / "fit.pkl").write_bytes(b"not a pickle")
-    with pytest.raises(InputError, match="cannot read"):
-        load_fitted(tmp_path)
-    (tmp_path / "fit.pkl").write_bytes(pickle.dumps({"format": 99}))
-    with pytest.raises(InputError, match="not a tscdl fit file"):
-        load_fitted(tmp_path)
+    path = tmp_path / "fit.pkl"
+    # another file, or a pickle without this version's header (a fit of an older version): refused unread
+    for data in (b"not a pickle", pickle.dumps({"format": 1, "class": "TSCDL", "state": {}})):
+        path.write_bytes(data)
+        with pytest.raises(InputError, match="not a fit saved by this version") as exc:
+            load_fitted(tmp_path)
+        msg = str(exc.value)
+        assert msg.startswith(str(path)) and "re-run 'tscdl run'" in msg and "\n" not in msg
+    # the header, then a damaged pickle
+    good = fitted[0].save(path).read_bytes()
+    path.write_bytes(good[: len(good) // 2])
+    with pytest.raises(InputError, match="cannot read the saved fit"):
+        load_fitted(path)
 
 
 # -- jackknife ---------------------------------------------------------------------------------------------------------

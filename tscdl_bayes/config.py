@@ -15,13 +15,16 @@ is one error line naming the file, the key, the bad value and what is allowed, n
     [posterior]    n_draws, interval, min_p, event_method, min_gap, fit_draws
     [jackknife]    method, alpha4
 
-``ModelPreset.build(**overrides)`` takes ``section.key=value`` overrides (the CLI's ``--set``).
+A preset named after one of the named models of :mod:`tscdl_bayes.catalog` (``tscdl-point``, ``bayes-dpgmm``,
+``arhmm``, ``slds``: the defaults of ``TSCDL()``, ``BayesianTSC()``, ``ARHMMTSC()``, ``SLDSTSC()``) starts from that
+model's settings when it uses the model's change-point model; its file overrides them.
+``ModelPreset.with_overrides`` takes ``section.key=value`` overrides (the CLI's ``--set``); ``ModelPreset.build``
+makes the Segmenter.
 """
 
 from __future__ import annotations
 
 import copy
-import importlib
 import inspect
 import os
 import tomllib
@@ -29,26 +32,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tscdl_bayes.catalog import CHANGEPOINT_MODELS, CLUSTERERS, MODEL_DEFAULTS, load_class
 from tscdl_bayes.errors import InputError, OptionError
 from tscdl_bayes.params import Choice, check_value, specs_of
 
 __all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "spec_for", "CHANGEPOINT_MODELS", "CLUSTERERS",
            "SECTION_SPECS"]
 
-#: [changepoints] model = ... -> class
-CHANGEPOINT_MODELS = {
-    "point": "tscdl_bayes.changepoints.point:PointDPGMM",
-    "dpgmm": "tscdl_bayes.changepoints.dpgmm:BayesDPGMM",
-    "arhmm": "tscdl_bayes.changepoints.arhmm:ARHMM",
-    "slds": "tscdl_bayes.changepoints.slds.model:SLDS",
-    "segments": "tscdl_bayes.changepoints.segments:ContextSegments",
-    "activity-hsmm": "tscdl_bayes.changepoints.activity:ActivityHSMM",
-}
-#: [transitions] clusterer = ... -> class
-CLUSTERERS = {
-    "point": "tscdl_bayes.transitions.clustering:PointNestedClusterer",
-    "bayes": "tscdl_bayes.transitions.bayes_clustering:BayesNestedClusterer",
-}
 #: keys of the Segmenter by section
 SEGMENTER_SECTIONS = {
     "states": {"modality": "modality", "standardize": "standardize"},
@@ -89,11 +79,6 @@ def available_models() -> list[str]:
     return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
 
 
-def _load_class(spec: str):
-    module, name = spec.split(":")
-    return getattr(importlib.import_module(module), name)
-
-
 def _check(where: str, key: str, value: Any, spec, default: Any) -> Any:
     """``value`` checked by its spec (an OptionError naming the key, the value and what is allowed); a key whose
     class declares no spec is held to its default's type (tests/test_params.py fails for such keys)."""
@@ -130,11 +115,11 @@ def spec_for(section: str, key: str, raw: dict[str, Any]):
     if section == "changepoints":
         if key == "model":
             return Choice(*CHANGEPOINT_MODELS)
-        return specs_of(_load_class(CHANGEPOINT_MODELS[raw.get("changepoints", {}).get("model", "point")])).get(key)
+        return specs_of(load_class(CHANGEPOINT_MODELS[raw.get("changepoints", {}).get("model", "point")])).get(key)
     if section == "transitions":
         if key == "clusterer":
             return Choice(*CLUSTERERS)
-        return specs_of(_load_class(CLUSTERERS[raw.get("transitions", {}).get("clusterer", "point")])).get(key)
+        return specs_of(load_class(CLUSTERERS[raw.get("transitions", {}).get("clusterer", "point")])).get(key)
     if section in SEGMENTER_SECTIONS:
         target = SEGMENTER_SECTIONS[section].get(key)
         return None if target is None else specs_of(Segmenter).get(target)
@@ -173,11 +158,11 @@ class ModelPreset:
         cp = dict(data.get("changepoints", {}))
         model = cp.pop("model", "point")
         check_value("changepoints.model", Choice(*CHANGEPOINT_MODELS), model, where)
-        cp_params = cls._validate_params(where, "changepoints", cp, _load_class(CHANGEPOINT_MODELS[model]))
+        cp_params = cls._validate_params(where, "changepoints", cp, load_class(CHANGEPOINT_MODELS[model]))
         tr = dict(data.get("transitions", {}))
         clusterer = tr.pop("clusterer", "point")
         check_value("transitions.clusterer", Choice(*CLUSTERERS), clusterer, where)
-        tr_params = cls._validate_params(where, "transitions", tr, _load_class(CLUSTERERS[clusterer]))
+        tr_params = cls._validate_params(where, "transitions", tr, load_class(CLUSTERERS[clusterer]))
         from tscdl_bayes.features.settings import FeatureSettings
         from tscdl_bayes.segmenter import Segmenter
 
@@ -198,8 +183,15 @@ class ModelPreset:
                     raise InputError(where, f"unknown key '{section}.{key}'", f"use one of {', '.join(sorted(known))}")
             extra[section] = {key: check_value(f"{section}.{key}", known[key], value, where)
                               for key, value in table.items()}
+        name = str(data.get("name", path.stem if path else "custom"))
+        named = MODEL_DEFAULTS.get(name)  # a named model's preset: the file overrides the model's defaults
+        if named is not None and named.changepoints == model:
+            cp_params = {**named.changepoint_params, **cp_params}
+            seg_params = {**named.segmenter_params, **seg_params}
+            if named.clusterer == clusterer:
+                tr_params = {**named.clusterer_params, **tr_params}
         return cls(
-            name=str(data.get("name", path.stem if path else "custom")),
+            name=name,
             description=str(data.get("description", "")),
             path=path,
             changepoint_model=model,
@@ -241,8 +233,8 @@ class ModelPreset:
         """The configured Segmenter (``segmenter_overrides`` are Segmenter keywords, e.g. ``random_state``)."""
         from tscdl_bayes.segmenter import Segmenter
 
-        cp = _load_class(CHANGEPOINT_MODELS[self.changepoint_model])(**self.changepoint_params)
-        clusterer = _load_class(CLUSTERERS[self.clusterer])(**self.clusterer_params)
+        cp = load_class(CHANGEPOINT_MODELS[self.changepoint_model])(**self.changepoint_params)
+        clusterer = load_class(CLUSTERERS[self.clusterer])(**self.clusterer_params)
         params = {**self.segmenter_params, **segmenter_overrides}
         return Segmenter(changepoints=cp, clusterer=clusterer, name=self.name, **params)
 

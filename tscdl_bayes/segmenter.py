@@ -5,27 +5,33 @@ transition-state stage (:mod:`transitions.stage`) and optionally the jackknife (
 keeps the scikit-learn / ruptures estimator contract: explicit keyword parameters (one ``get_params``,
 :class:`tscdl_bayes.params.Parameterised`), ``fit(demos)`` returns ``self`` with the :class:`SegmentationResult` on
 ``result_``, ``fit_predict(demos)`` returns the result, and ``predict(new_demos)`` segments demonstrations the fit
-has not seen, without refitting (``tscdl segment``). ``TSCDL`` is the paper's point estimate with flat parameters;
-``BayesianTSC``, ``ARHMMTSC`` and ``SLDSTSC`` put the Pyro models in the change-point slot, with the defaults of
-the ``bayes-dpgmm``, ``arhmm`` and ``slds`` presets. Presets build segmenters; segmenters never read presets.
+has not seen, without refitting (``tscdl segment``; ``save`` / :func:`load_fitted` keep a fit for it).
+
+``TSCDL`` is the paper's point estimate with flat parameters; ``BayesianTSC``, ``ARHMMTSC`` and ``SLDSTSC`` put
+the Pyro models in the change-point slot. Their defaults are the named models of :mod:`tscdl_bayes.catalog`, the
+same table the presets of those names start from. Presets build segmenters; segmenters never read presets.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import pickle
+import inspect
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from tscdl_bayes.catalog import MODEL_DEFAULTS
 from tscdl_bayes.changepoints.base import ChangepointModel
+from tscdl_bayes.changepoints.point import PointDPGMM
 from tscdl_bayes.data.demo import DemoSet, Demonstration
+from tscdl_bayes.draws import posterior_draws
 from tscdl_bayes.errors import InputError
+from tscdl_bayes.fitfile import read_fit, write_fit
 from tscdl_bayes.params import Anything, Bool, Choice, Float, Int, Optional, Parameterised, Str
-from tscdl_bayes.result import PosteriorDraws, SegmentationResult
+from tscdl_bayes.result import SegmentationResult
 from tscdl_bayes.states import build_states
 from tscdl_bayes.transitions.candidates import collect_candidates
 from tscdl_bayes.transitions.clustering import PointNestedClusterer, TransitionClusterer
@@ -33,8 +39,6 @@ from tscdl_bayes.transitions.jackknife import attach_windows, data_key, jackknif
 from tscdl_bayes.transitions.stage import StageSettings, summarise, transition_stage
 
 __all__ = ["Segmenter", "TSCDL", "BayesianTSC", "ARHMMTSC", "SLDSTSC", "load_fitted", "posterior_draws"]
-
-FIT_FILE = "fit.pkl"
 
 
 def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -> Any:
@@ -46,41 +50,6 @@ def _with_seed(component: Any, seed: int | None, progress: bool | None = None) -
     if progress is not None and hasattr(comp, "progress"):
         comp.progress = progress
     return comp
-
-
-def posterior_draws(fitted: dict[str, Any], n_draws: int, seed: int = 0) -> PosteriorDraws:
-    """The joint draws of a fit as plain arrays (the result carries them; ``posterior.nc`` is written from them):
-    S draws of both mixtures' globals, each cluster's survival and coverage in each draw, and each reported
-    transition's frame in the draws that have it."""
-    S = int(n_draws)
-    variables: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
-    cp, ts, stage, space = fitted["changepoints"], fitted["clusterer"], fitted["stage"], fitted["space"]
-    if hasattr(cp, "global_draws"):
-        variables.update(cp.global_draws(S, seed))
-    if hasattr(ts, "global_draws"):
-        for name, (arr, dims) in ts.global_draws(S, seed).items():
-            variables[f"ts_{name}"] = (arr, tuple(f"ts_{d}" for d in dims))
-    pr = stage.pruning
-    variables["cluster_survives"] = (pr.survives.astype(np.int8), ("cluster",))
-    variables["cluster_coverage"] = (pr.coverage.astype(float), ("cluster",))
-    times = np.full((S, len(stage.transitions)), np.nan)
-    for j, (draws, t) in enumerate(stage.event_draws):
-        times[draws, j] = t + 1.0
-    variables["transition_time"] = (times, ("transition_id",))
-    variables["transition_exists"] = (np.isfinite(times).astype(np.int8), ("transition_id",))
-    coords = {
-        "cluster": list(pr.clusters),
-        "transition_id": [f"{t.demo}:{t.cluster}@{t.frame + 1}" for t in stage.transitions],
-        "transition_demo": ("transition_id", [t.demo for t in stage.transitions]),
-    }
-    return PosteriorDraws(
-        variables=variables,
-        coords=coords,
-        states=np.vstack(space.states),
-        state_columns=list(space.columns),
-        state_demo=np.concatenate([[d] * len(s) for d, s in zip(space.ids, space.states)]),
-        state_frame=np.concatenate([np.arange(1, len(s) + 1) for s in space.states]),
-    )
 
 
 def _as_demoset(demos) -> DemoSet:
@@ -318,71 +287,27 @@ class Segmenter(Parameterised):
 
     # -- persistence -------------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Pickle the fitted segmenter (parameters, fitted models and scaler; no training data)."""
-        from tscdl_bayes.fileio import atomic_file
-
+        """Write the fitted segmenter to ``path`` (parameters, fitted models and scaler; no training data) in the
+        fit format of :mod:`tscdl_bayes.fitfile`."""
         state = {k: v for k, v in self.__dict__.items() if k not in ("posterior_", "stage_", "result_")}
         if "space_" in state:  # keep the modality and standardisation (for transform), not the training states
             state["space_"] = dataclasses.replace(state["space_"], states=[], ids=[])
-        with atomic_file(path, "wb") as fh:
-            pickle.dump({"format": 1, "class": type(self).__name__, "state": state}, fh)
-        return Path(path)
+        saved = object.__new__(type(self))
+        saved.__dict__.update(state)
+        return write_fit(path, saved)
 
 
 def load_fitted(path: str | Path) -> Segmenter:
-    """Load a segmenter saved by :meth:`Segmenter.save` (``OUT/fit.pkl`` of ``tscdl run``)."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / FIT_FILE
-    if not path.exists():
-        raise InputError(path, "no saved fit here", "pass the --out folder of a finished 'tscdl run'")
-    try:
-        with open(path, "rb") as fh:
-            saved = _FitUnpickler(fh).load()
-    except _StaleFit as exc:
-        raise InputError(path, f"was saved by an older tscdl-bayes ({exc})", "refit it with 'tscdl run'") from None
-    except Exception as exc:  # corrupt or foreign file
-        raise InputError(path, f"cannot read the saved fit ({type(exc).__name__})", "rerun 'tscdl run'") from None
-    if not isinstance(saved, dict) or saved.get("format") != 1:
-        raise InputError(path, "is not a tscdl fit file", "pass the --out folder of a finished 'tscdl run'")
-    state = saved["state"]
-    name = saved["class"]
-    if type(state.get("changepoints_")).__name__ == "ARHMM":  # an AR-HMM fit saved when it was called "slds"
-        name = "ARHMMTSC" if name == "SLDSTSC" else name
-        if state.get("name") == "slds":
-            state["name"] = "arhmm"
-    cls = {c.__name__: c for c in (Segmenter, TSCDL, BayesianTSC, ARHMMTSC, SLDSTSC)}.get(name, Segmenter)
-    obj = cls.__new__(cls)
-    obj.__dict__.update(state)
-    return obj
+    """A segmenter saved by :meth:`Segmenter.save` (``OUT/fit.pkl`` of ``tscdl run``, or the folder OUT); a fit of
+    an older version, or any other file, is an InputError that asks for a new ``tscdl run``."""
+    return read_fit(path, Segmenter)
 
 
-class _StaleFit(Exception):
-    """A saved fit refers to a class this version no longer has."""
-
-
-class _FitUnpickler(pickle.Unpickler):
-    """Reads fit.pkl files of this and earlier versions.
-
-    Before the latent-state SLDS existed, the autoregressive HMM was shipped as ``slds``: its fits refer to
-    ``tscdl_bayes.changepoints.slds.SLDS`` (and ``slds_init``). Those names now load as the AR-HMM they are; the
-    new SLDS lives in ``tscdl_bayes.changepoints.slds.model``, so the old module path is unambiguous.
-    """
-
-    _MOVED = {"tscdl_bayes.changepoints.slds": "tscdl_bayes.changepoints.arhmm",
-              "tscdl_bayes.changepoints.slds_init": "tscdl_bayes.changepoints.arhmm.init",
-              "tscdl_bayes.changepoints.arhmm_init": "tscdl_bayes.changepoints.arhmm.init"}
-    _RENAMED = {("tscdl_bayes.changepoints.arhmm", "SLDS"): "ARHMM"}
-
-    def find_class(self, module: str, name: str):
-        module = self._MOVED.get(module, module)
-        name = self._RENAMED.get((module, name), name)
-        try:
-            return super().find_class(module, name)
-        except (ImportError, AttributeError) as exc:
-            if module.startswith("tscdl_bayes"):
-                raise _StaleFit(f"no {module}.{name}") from None
-            raise exc
+# -- the named models ---------------------------------------------------------------------------------------------------
+_POINT = MODEL_DEFAULTS["tscdl-point"]
+_POINT_CP = {**PointDPGMM.param_defaults(), **_POINT.changepoint_params}
+_POINT_TS = {**PointNestedClusterer.param_defaults(), **_POINT.clusterer_params}
+_POINT_SEG = {**Segmenter.param_defaults(), **_POINT.segmenter_params}
 
 
 class TSCDL(Segmenter):
@@ -391,6 +316,7 @@ class TSCDL(Segmenter):
     Change points: DP-GMM over stacked windows (``window``, ``window_mode``, ``truncation``, ``alpha0``,
     ``covariance_type`` and the pruning priors ``dof_extra``, ``cov_prior_scale``). Transition states: nested DP-GMM
     (``alpha1`` outer, ``alpha2`` inner, ``order``), pruned at ``rho``. Jackknife: ``jackknife``, ``alpha4``.
+    Defaults: the ``tscdl-point`` model of :mod:`tscdl_bayes.catalog` over PointDPGMM's and PointNestedClusterer's.
     """
 
     param_specs = {
@@ -403,178 +329,99 @@ class TSCDL(Segmenter):
     def __init__(
         self,
         *,
-        modality: str = "K",
-        window: int = 3,
-        window_mode: str = "centred",
-        basis: str = "difference",
-        truncation: int = 10,
-        alpha0: float = 1.0,
-        covariance_type: str = "full",
-        dof_extra: float = 0.0,
-        cov_prior_scale: float = 0.1,
-        reg_covar: float = 1e-4,
-        alpha1: float = 1.0,
-        alpha2: float = 1.0,
-        ts_truncation: int = 10,
-        order: str = "kinematic-first",
-        rho: float = 0.5,
-        pruning_level: str = "inner",
-        weights: str = "auto",
-        min_gap: int = 3,
-        jackknife: bool = False,
-        alpha4: float = 1.0,
-        standardize: bool = True,
-        random_state: int | None = 0,
-        progress: bool | None = None,
+        modality: str = _POINT_SEG["modality"],
+        window: int = _POINT_CP["window"],
+        window_mode: str = _POINT_CP["window_mode"],
+        basis: str = _POINT_CP["basis"],
+        truncation: int = _POINT_CP["truncation"],
+        alpha0: float = _POINT_CP["alpha"],
+        covariance_type: str = _POINT_CP["covariance_type"],
+        dof_extra: float = _POINT_CP["dof_extra"],
+        cov_prior_scale: float = _POINT_CP["cov_prior_scale"],
+        reg_covar: float = _POINT_CP["reg_covar"],
+        alpha1: float = _POINT_TS["alpha1"],
+        alpha2: float = _POINT_TS["alpha2"],
+        ts_truncation: int = _POINT_TS["truncation1"],
+        order: str = _POINT_TS["order"],
+        rho: float = _POINT_SEG["rho"],
+        pruning_level: str = _POINT_SEG["pruning_level"],
+        weights: str = _POINT_SEG["weights"],
+        min_gap: int = _POINT_SEG["min_gap"],
+        jackknife: bool = _POINT_SEG["jackknife"],
+        alpha4: float = _POINT_SEG["alpha4"],
+        standardize: bool = _POINT_SEG["standardize"],
+        random_state: int | None = _POINT_SEG["random_state"],
+        progress: bool | None = _POINT_SEG["progress"],
     ):
-        from tscdl_bayes.changepoints.point import PointDPGMM
-
         self.window, self.window_mode, self.truncation, self.alpha0 = window, window_mode, truncation, alpha0
         self.basis = basis
         self.covariance_type, self.dof_extra, self.cov_prior_scale = covariance_type, dof_extra, cov_prior_scale
         self.reg_covar = reg_covar
         self.alpha1, self.alpha2, self.ts_truncation, self.order = alpha1, alpha2, ts_truncation, order
         super().__init__(
-            changepoints=PointDPGMM(
-                window=window, window_mode=window_mode, basis=basis, truncation=truncation, alpha=alpha0,
-                covariance_type=covariance_type, dof_extra=dof_extra, cov_prior_scale=cov_prior_scale,
-                reg_covar=reg_covar,
-            ),
-            clusterer=PointNestedClusterer(
-                order=order, alpha1=alpha1, alpha2=alpha2, truncation1=ts_truncation,
-                truncation2=max(2, ts_truncation // 2),
-            ),
+            changepoints=PointDPGMM(**{
+                **_POINT.changepoint_params, "window": window, "window_mode": window_mode, "basis": basis,
+                "truncation": truncation, "alpha": alpha0, "covariance_type": covariance_type, "dof_extra": dof_extra,
+                "cov_prior_scale": cov_prior_scale, "reg_covar": reg_covar,
+            }),
+            clusterer=PointNestedClusterer(**{
+                **_POINT.clusterer_params, "order": order, "alpha1": alpha1, "alpha2": alpha2,
+                "truncation1": ts_truncation, "truncation2": max(2, ts_truncation // 2),
+            }),
             modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
-            n_draws=1, min_gap=min_gap, jackknife=jackknife, alpha4=alpha4, random_state=random_state,
-            name="tscdl-point",
-            progress=progress,
+            n_draws=_POINT_SEG["n_draws"], min_gap=min_gap, jackknife=jackknife, alpha4=alpha4,
+            random_state=random_state, name="tscdl-point", progress=progress,
         )
 
 
-class BayesianTSC(Segmenter):
-    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture: the
-    ``bayes-dpgmm`` preset (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to
-    the preset's ``BayesDPGMM`` / ``BayesNestedClusterer``; every other keyword is a Segmenter's."""
+class _NamedSegmenter(Segmenter):
+    """A Segmenter whose every keyword defaults to the named model ``named_model`` of :mod:`tscdl_bayes.catalog`:
+    ``changepoints`` / ``clusterer`` to that model's classes with its settings, the rest to its Segmenter settings
+    (else the Segmenter's), ``name`` to the model's name. A subclass names the model; its ``__init__`` is made here,
+    with the Segmenter's keywords and these defaults, so ``get_params`` and ``help()`` show them."""
 
-    def __init__(
-        self,
-        *,
-        changepoints: ChangepointModel | None = None,
-        clusterer: TransitionClusterer | None = None,
-        modality: str = "K",
-        standardize: bool = True,
-        rho: float = 0.5,
-        pruning_level: str = "inner",
-        weights: str = "auto",
-        n_draws: int = 200,
-        interval: float = 0.9,
-        min_p: float = 0.05,
-        event_method: str = "kmeans",
-        min_gap: int = 3,
-        fit_draws: int = 25,
-        jackknife: bool = False,
-        jackknife_method: str = "dpgmm",
-        alpha4: float = 1.0,
-        random_state: int | None = 0,
-        name: str | None = "bayes-dpgmm",
-        progress: bool | None = None,
-    ):
-        from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
-        from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
+    named_model: ClassVar[str]
 
-        super().__init__(
-            changepoints=changepoints if changepoints is not None else BayesDPGMM(
-                window=3, window_mode="centred", basis="difference", truncation=10, alpha=1.0, covariance="lowrank",
-                rank=1, guide="normal", restarts=3),
-            clusterer=clusterer if clusterer is not None else BayesNestedClusterer(
-                order="kinematic-first", alpha1=1.0, alpha2=1.0, num_steps=600),
-            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
-            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
-            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
-        )
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        named = MODEL_DEFAULTS[cls.named_model]
+        defaults = {**Segmenter.param_defaults(), **named.segmenter_params, "name": cls.named_model,
+                    "changepoints": None, "clusterer": None}
+        base = inspect.signature(Segmenter.__init__)
+        signature = base.replace(parameters=[p.replace(default=defaults[p.name]) if p.name in defaults else p
+                                             for p in base.parameters.values()])
+
+        def __init__(self, **keywords):
+            bound = signature.bind(self, **keywords)  # a TypeError for a keyword the Segmenter does not take
+            bound.apply_defaults()
+            params = {k: v for k, v in bound.arguments.items() if k != "self"}
+            if params["changepoints"] is None:
+                params["changepoints"] = named.changepoint_class()(**named.changepoint_params)
+            if params["clusterer"] is None:
+                params["clusterer"] = named.clusterer_class()(**named.clusterer_params)
+            Segmenter.__init__(self, **params)
+
+        __init__.__signature__ = signature
+        __init__.__qualname__ = f"{cls.__qualname__}.__init__"
+        cls.__init__ = __init__
 
 
-class ARHMMTSC(Segmenter):
-    """TSC with the autoregressive HMM (a switching VAR(1) on the recorded states) as its change-point model: the
-    ``arhmm`` preset (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the
-    preset's ``ARHMM`` /
-    ``PointNestedClusterer``; every other keyword is a Segmenter's."""
+class BayesianTSC(_NamedSegmenter):
+    """TSC with the Pyro DP mixture over stacked windows and the Pyro nested transition-state mixture (the
+    ``bayes-dpgmm`` model); every keyword is a Segmenter's."""
 
-    def __init__(
-        self,
-        *,
-        changepoints: ChangepointModel | None = None,
-        clusterer: TransitionClusterer | None = None,
-        modality: str = "K",
-        standardize: bool = True,
-        rho: float = 0.5,
-        pruning_level: str = "inner",
-        weights: str = "auto",
-        n_draws: int = 200,
-        interval: float = 0.9,
-        min_p: float = 0.05,
-        event_method: str = "kmeans",
-        min_gap: int = 3,
-        fit_draws: int = 25,
-        jackknife: bool = False,
-        jackknife_method: str = "dpgmm",
-        alpha4: float = 1.0,
-        random_state: int | None = 0,
-        name: str | None = "arhmm",
-        progress: bool | None = None,
-    ):
-        from tscdl_bayes.changepoints.arhmm import ARHMM
-
-        super().__init__(
-            changepoints=changepoints if changepoints is not None else ARHMM(
-                n_regimes=10, noise="diag", gamma=2.0, alpha=5.0, kappa=50.0, a_scale=0.05, num_steps=1000,
-                restarts=6, init_start="mixed"),
-            clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
-            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
-            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
-            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
-        )
+    named_model = "bayes-dpgmm"
 
 
-class SLDSTSC(Segmenter):
-    """TSC with the latent-state switching linear dynamical system as its change-point model: the ``slds`` preset
-    (tests/test_config.py keeps the two equal). ``changepoints`` / ``clusterer`` default to the preset's ``SLDS`` /
-    ``PointNestedClusterer``; every other keyword is a Segmenter's."""
+class ARHMMTSC(_NamedSegmenter):
+    """TSC with the autoregressive HMM (a switching VAR(1) on the recorded states) as its change-point model (the
+    ``arhmm`` model); every keyword is a Segmenter's."""
 
-    def __init__(
-        self,
-        *,
-        changepoints: ChangepointModel | None = None,
-        clusterer: TransitionClusterer | None = None,
-        modality: str = "K",
-        standardize: bool = True,
-        rho: float = 0.5,
-        pruning_level: str = "inner",
-        weights: str = "auto",
-        n_draws: int = 200,
-        interval: float = 0.9,
-        min_p: float = 0.05,
-        event_method: str = "kmeans",
-        min_gap: int = 3,
-        fit_draws: int = 25,
-        jackknife: bool = False,
-        jackknife_method: str = "dpgmm",
-        alpha4: float = 1.0,
-        random_state: int | None = 0,
-        name: str | None = "slds",
-        progress: bool | None = None,
-    ):
-        from tscdl_bayes.changepoints.slds.model import SLDS
+    named_model = "arhmm"
 
-        super().__init__(
-            changepoints=changepoints if changepoints is not None else SLDS(
-                n_regimes=10, noise="diag", obs_noise_scale=0.1, filter="imm", gamma=2.0, alpha=5.0, kappa=50.0,
-                a_scale=0.01, num_steps=1000, restarts=3, init_start="mixed", rest=1.0),
-            clusterer=clusterer if clusterer is not None else PointNestedClusterer(),
-            modality=modality, standardize=standardize, rho=rho, pruning_level=pruning_level, weights=weights,
-            n_draws=n_draws, interval=interval, min_p=min_p, event_method=event_method, min_gap=min_gap,
-            fit_draws=fit_draws, jackknife=jackknife, jackknife_method=jackknife_method,
-            alpha4=alpha4, random_state=random_state, name=name, progress=progress,
-        )
+
+class SLDSTSC(_NamedSegmenter):
+    """TSC with the latent-state switching linear dynamical system as its change-point model (the ``slds`` model);
+    every keyword is a Segmenter's."""
+
+    named_model = "slds"
