@@ -16,7 +16,7 @@ from tscdl_bayes.segmenter import TSCDL, Segmenter
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 PRESETS = sorted(MODELS.glob("*.toml"))
-TOP_KEYS = {"name", "description"}
+TOP_KEYS = {"name", "summary", "description"}
 
 
 def _keys():

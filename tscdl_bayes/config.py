@@ -17,7 +17,8 @@ is one error line naming the file, the key, the bad value and what is allowed, n
 
 A preset named after one of the named models of :mod:`tscdl_bayes.catalog` (``tscdl-point``, ``bayes-dpgmm``,
 ``arhmm``, ``slds``: the defaults of ``TSCDL()``, ``BayesianTSC()``, ``ARHMMTSC()``, ``SLDSTSC()``) starts from that
-model's settings when it uses the model's change-point model; its file overrides them.
+model's settings when it uses the model's change-point model; its file overrides them. ``summary`` is the one
+line that ``tscdl run --help`` lists for the preset (else the head of ``description``).
 ``ModelPreset.with_overrides`` takes ``section.key=value`` overrides (the CLI's ``--set``); ``ModelPreset.build``
 makes the Segmenter.
 """
@@ -36,8 +37,8 @@ from tscdl_bayes.catalog import CHANGEPOINT_MODELS, CLUSTERERS, MODEL_DEFAULTS, 
 from tscdl_bayes.errors import InputError, OptionError
 from tscdl_bayes.params import Choice, check_value, specs_of
 
-__all__ = ["ModelPreset", "load_model", "available_models", "models_dir", "spec_for", "CHANGEPOINT_MODELS", "CLUSTERERS",
-           "SECTION_SPECS"]
+__all__ = ["ModelPreset", "load_model", "available_models", "preset_summaries", "models_dir", "spec_for",
+           "CHANGEPOINT_MODELS", "CLUSTERERS", "SECTION_SPECS"]
 
 #: keys of the Segmenter by section
 SEGMENTER_SECTIONS = {
@@ -48,7 +49,7 @@ SEGMENTER_SECTIONS = {
                   "fit_draws": "fit_draws"},
     "jackknife": {"method": "jackknife_method", "alpha4": "alpha4"},
 }
-TOP_KEYS = {"name", "description"}
+TOP_KEYS = {"name", "summary", "description"}
 #: further sections: name -> a function returning {key: Spec}; their checked values land in ``ModelPreset.extra``
 SECTION_SPECS: dict[str, Any] = {}
 
@@ -77,6 +78,27 @@ def models_dir() -> Path:
 def available_models() -> list[str]:
     d = models_dir()
     return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
+
+
+def _summary(data: dict[str, Any]) -> str:
+    """A preset's one line for ``--help``: its ``summary``, else the head of its ``description``."""
+    text = data.get("summary")
+    if not isinstance(text, str) or not text.strip():
+        text = str(data.get("description", "")).split(": ")[0].split("; ")[0]
+    text = " ".join(text.split())
+    return text if len(text) <= 100 else text[:99] + "…"
+
+
+def preset_summaries() -> dict[str, str]:
+    """Every preset in :func:`models_dir` with its one-line summary (what ``tscdl run --help`` lists). The files
+    are only parsed, not validated (that happens when one is used), so listing them stays fast."""
+    out = {}
+    for name in available_models():
+        try:
+            out[name] = _summary(tomllib.loads((models_dir() / f"{name}.toml").read_text()))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            out[name] = "(cannot be read; --model NAME says why)"
+    return out
 
 
 def _check(where: str, key: str, value: Any, spec, default: Any) -> Any:
@@ -143,6 +165,7 @@ class ModelPreset:
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
     features: Any = None  # FeatureSettings of the [features] section (how z(t) is made from video)
+    summary: str = ""  # the one line of --help
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "preset", path: Path | None = None) -> "ModelPreset":
@@ -154,6 +177,8 @@ class ModelPreset:
                                  f"use {', '.join(sorted(TOP_KEYS))} and sections [{'], ['.join(sorted(known_sections))}]")
             if key in known_sections and not isinstance(data[key], dict):
                 raise InputError(where, f"{key!r} must be a [section] table")
+        if "summary" in data and (not isinstance(data["summary"], str) or "\n" in data["summary"]):
+            raise InputError(where, "'summary' must be one line of text", 'e.g. summary = "what the model is, briefly"')
         # the change-point model
         cp = dict(data.get("changepoints", {}))
         model = cp.pop("model", "point")
@@ -193,6 +218,7 @@ class ModelPreset:
         return cls(
             name=name,
             description=str(data.get("description", "")),
+            summary=_summary(data),
             path=path,
             changepoint_model=model,
             changepoint_params=cp_params,

@@ -13,6 +13,7 @@ __all__ = [
     "add_force_option",
     "add_run_options",
     "load_task",
+    "models_help",
     "SYNTHETIC_CONDITIONS",
 ]
 
@@ -23,6 +24,17 @@ SYNTHETIC_CONDITIONS = {
     "control-noise": {"control_noise": 0.25},
     "sensor-noise": {"sensor_noise": 0.25},
 }
+
+
+def models_help(title: str = "Models (presets in models/, or a path to your own .toml):") -> str:
+    """``title``, then every preset with its one-line summary (read from the preset files, so a new preset is
+    listed without any change here)."""
+    from tscdl_bayes.config import preset_summaries
+
+    presets = preset_summaries()
+    width = max((len(n) for n in presets), default=0)
+    lines = [f"  {name:<{width}}  {text}" for name, text in presets.items()] or ["  (no presets found)"]
+    return "\n".join([title, *lines])
 
 
 def add_data_options(p: argparse.ArgumentParser) -> None:

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
+from tscdl_bayes.cli.common import add_run_options, load_task, models_help, parse_overrides, set_threads
 
 __all__ = ["add_parser", "main"]
 
@@ -29,12 +29,15 @@ processes or on a Dask cluster with --dask ADDRESS (--dask local starts one here
 
 OUT is written all-or-nothing, like 'tscdl run': into a folder beside it, swapped in when every model is done, so
 a failed or interrupted compare (with --force too) leaves the old OUT as it was; each model's finished jackknife
-folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the next compare."""
+folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the next compare.
+
+{{models}}"""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("compare", help="compare models (each with the jackknife) on the same data and seed",
-                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=_DESCRIPTION.format(models=models_help("Models (presets in models/, or paths to .toml files):")),
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
     p.add_argument("--models", default=DEFAULT_MODELS, metavar="A,B,...",

@@ -7,7 +7,7 @@ import time
 import warnings
 from pathlib import Path
 
-from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
+from tscdl_bayes.cli.common import add_run_options, load_task, models_help, parse_overrides, set_threads
 from tscdl_bayes.errors import DomainWarning
 
 __all__ = ["add_parser", "main"]
@@ -17,11 +17,7 @@ Segment every demonstration in DATA (a demo folder or a JIGSAWS task folder) wit
 results to OUT. Without DATA, runs on the built-in synthetic task (the paper's point robot, Fig. 4; choose the
 condition with --synthetic) and scores the result against the true transitions.
 
-Models (presets in models/, or a path to your own .toml):
-  tscdl-point   the paper's TSC-DL point estimate (scikit-learn DP-GMMs, Algorithm 1)
-  bayes-dpgmm   the same mixtures as Pyro models: every transition gets P(exists) and a credible interval
-  arhmm         an autoregressive HMM: switching linear dynamics on the recorded states (sticky HDP-HMM prior)
-  slds          a switching linear dynamical system: a latent state seen through sensor noise (sticky HDP-HMM prior)
+{models}
 
 Outputs: transitions.csv (one row per transition; 1-based frames, a transition at f is the last frame before the
 regime changes), clusters.csv, frames.csv, summary.json (settings, metrics when labels exist, run time),
@@ -33,11 +29,11 @@ time: OUT is left as it was, and finished jackknife runs are kept beside it (.OU
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("run", help="segment demonstrations with a model preset (TSC-DL or Bayesian)",
-                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=_DESCRIPTION.format(models=models_help()), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
     p.add_argument("--model", default="tscdl-point", metavar="NAME",
-                   help="preset name (tscdl-point, bayes-dpgmm, arhmm, slds) or path to a .toml (default tscdl-point)")
+                   help="a preset listed above, or a path to a .toml (default tscdl-point)")
     p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
                    help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")

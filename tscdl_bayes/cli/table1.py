@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tscdl_bayes.cli.common import add_data_options, load_data, set_threads
+from tscdl_bayes.cli.common import add_data_options, load_data, models_help, set_threads
 from tscdl_bayes.errors import InputError
 
 __all__ = ["add_parser", "main", "ROWS", "REDUCTIONS", "table1"]
@@ -38,18 +38,22 @@ Section V-A) as mean +- sd over --seeds runs. Prints the table and writes it as 
 
 Row keys for --rows: """ + ", ".join(_KEYS) + """. The CNNs' raw maps are cached in DATA/.tscdl-cache (each
 network and layer is run once for all reductions and seeds). VGG16 at 224 px is slow on a CPU: pass --device cuda
-where there is one, or fewer --rows."""
+where there is one, or fewer --rows.
+
+{models}"""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("table1", help="the paper's Table I: silhouette per featurisation x reduction",
-                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=_DESCRIPTION.format(models=models_help()),
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", type=Path, help="demo folder or JIGSAWS task folder with videos")
     p.add_argument("--out", type=Path, default=Path("table1.csv"), help="CSV file (default table1.csv)")
     p.add_argument("--rows", nargs="+", default=None, metavar="ROW", help="rows to compute (default all)")
     p.add_argument("--reductions", nargs="+", default=list(REDUCTIONS), choices=list(REDUCTIONS),
                    help="columns (default GRP PCA CCA)")
-    p.add_argument("--model", default="tscdl-point", help="preset (default tscdl-point)")
+    p.add_argument("--model", default="tscdl-point", metavar="NAME",
+                   help="a preset listed above, or a path to a .toml (default tscdl-point)")
     p.add_argument("--modality", choices=("Z", "K+Z"), default="K+Z", help="state (default K+Z)")
     p.add_argument("--dims", type=int, default=100, help="reduced dimensions (default 100, as the paper)")
     p.add_argument("--seeds", type=int, default=3, help="runs per cell, seeds 0..N-1 (default 3)")
