@@ -26,7 +26,7 @@ import numpy as np
 from tscdl_bayes.catalog import MODEL_DEFAULTS
 from tscdl_bayes.changepoints.base import ChangepointModel
 from tscdl_bayes.changepoints.point import PointDPGMM
-from tscdl_bayes.data.demo import DemoSet, Demonstration
+from tscdl_bayes.data.demo import Demonstration, DemoSet
 from tscdl_bayes.draws import posterior_draws
 from tscdl_bayes.errors import InputError
 from tscdl_bayes.fitfile import read_fit, write_fit
@@ -303,7 +303,7 @@ def load_fitted(path: str | Path) -> Segmenter:
     return read_fit(path, Segmenter)
 
 
-# -- the named models ---------------------------------------------------------------------------------------------------
+# -- the named models ------------------------------------------------------------------------------------------------
 _POINT = MODEL_DEFAULTS["tscdl-point"]
 _POINT_CP = {**PointDPGMM.param_defaults(), **_POINT.changepoint_params}
 _POINT_TS = {**PointNestedClusterer.param_defaults(), **_POINT.clusterer_params}

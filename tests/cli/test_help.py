@@ -38,7 +38,8 @@ def test_a_new_preset_is_listed_without_changing_the_cli(tmp_path, monkeypatch, 
     monkeypatch.setenv("TSCDL_MODELS", str(tmp_path))
     lines = _help("run", capsys)
     assert any(ln.split()[:1] == ["mine"] and ln.endswith("my own model") for ln in lines)
-    assert any(ln.split()[:1] == ["plain"] and ln.endswith("a first clause") for ln in lines)  # else the description's head
+    # without a summary, the head of the description
+    assert any(ln.split()[:1] == ["plain"] and ln.endswith("a first clause") for ln in lines)
 
 
 @pytest.mark.parametrize("value", [3, "two\nlines"])
