@@ -36,7 +36,8 @@ folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("compare", help="compare models (each with the jackknife) on the same data and seed",
-                              description=_DESCRIPTION.format(models=models_help("Models (presets in models/, or paths to .toml files):")),
+                              description=_DESCRIPTION.format(
+                                  models=models_help("Models (presets in models/, or paths to .toml files):")),
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
@@ -56,13 +57,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tscdl_bayes.errors import InputError
-    from tscdl_bayes.parallel import parallel_backend
-    from tscdl_bayes.report.compare import format_comparison, run_models, write_comparison
-
     import shutil
 
+    from tscdl_bayes.compare import run_models
+    from tscdl_bayes.errors import InputError
     from tscdl_bayes.fileio import OutputFolder
+    from tscdl_bayes.parallel import parallel_backend
+    from tscdl_bayes.report.compare import format_comparison, write_comparison
 
     _limits = set_threads(args.threads)  # noqa: F841
     # the checks of 'tscdl run' (not a file, not DATA, empty unless --force); the comparison is written into a

@@ -41,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
     if comparison.exists() and not (args.out / "result.json").exists():  # the --out folder of 'tscdl compare'
         import json
 
-        from tscdl_bayes.report.html import write_multi_report
+        from tscdl_bayes.report.compare import write_multi_report
 
         data = json.loads(comparison.read_text())
         runs = [(None, None, args.out / m["folder"]) for m in data["models"]]

@@ -2,8 +2,8 @@
 
 This is the paper's question asked of the Bayesian reformulation: for each transition, does the point estimate's
 jackknife window (Section IV-B, mean +- sd over leave-one-out fits) agree with the posterior's mean and credible
-interval? Each model's full run is written to ``OUT/<model>/`` (the files of ``tscdl run``, its own report.html);
-then:
+interval? Each model's full run is in ``OUT/<model>/`` (the files of ``tscdl run``, its own report.html; fitted
+by :mod:`tscdl_bayes.compare`); from those results this module writes:
 
 - ``OUT/models.csv``: per model, run time, transitions, surviving / all transition-state clusters and, when labels
   exist, the metrics (boundary P/R/F1, frame NMI/ARI, interval coverage);
@@ -14,26 +14,26 @@ then:
   transitions.csv, 1-based;
 - ``OUT/report.html``: this comparison (tables and a plot of the intervals) followed by every model's report.
 
-Only SegmentationResults are read: a model is a preset name, nothing here knows what it computes.
+Only SegmentationResults are read: nothing here fits a model or knows what one computes.
 """
 
 from __future__ import annotations
 
 import html
 import math
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tscdl_bayes.data.demo import DemoSet
-from tscdl_bayes.errors import InputError
-from tscdl_bayes.result import SegmentationResult
+from tscdl_bayes.report.html import complete_run, model_body, write_page
+from tscdl_bayes.report.markup import fmt, html_table, png_uri
+from tscdl_bayes.report.outputs import transitions_table
+from tscdl_bayes.result import SegmentationResult, _clean
 
-__all__ = ["split_overrides", "run_models", "match_transitions", "comparison_data", "comparison_html",
-           "write_comparison", "FIELDS", "METRICS"]
+__all__ = ["match_transitions", "comparison_data", "comparison_html", "write_comparison", "write_multi_report",
+           "format_comparison", "FIELDS", "METRICS"]
 
 #: per-model columns of comparison.csv, from the model's transitions table (1-based frames)
 FIELDS = ("frame", "p_exists", "t_mean", "t_lo", "t_hi", "jk_mean", "jk_sd", "jk_hit")
@@ -42,86 +42,8 @@ METRICS = ("boundary_precision", "boundary_recall", "boundary_f1", "frame_nmi", 
            "interval_width")
 
 
-def split_overrides(models: list[str], overrides: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """``--set`` for compare: ``MODEL:section.key=v`` applies to that model; ``section.key=v`` to every model whose
-    preset has that key (an error when none has it)."""
-    from tscdl_bayes.config import load_model
-
-    per: dict[str, dict[str, Any]] = {m: {} for m in models}
-    for key, value in overrides.items():
-        if ":" in key:
-            model, dotted = key.split(":", 1)
-            if model not in per:
-                raise InputError("--set", f"{key!r} names model {model!r}, which is not in --models",
-                                 f"use one of {', '.join(models)}")
-            per[model][dotted] = value
-            continue
-        takers = []
-        for m in models:
-            try:
-                load_model(m).with_overrides({key: value})
-            except InputError as exc:
-                if "unknown key" in str(exc):
-                    continue
-                raise
-            takers.append(m)
-        if not takers:
-            raise InputError("--set", f"no model in --models has the key {key!r}",
-                             "check the name (see models/*.toml), or prefix it: MODEL:section.key=value")
-        for m in takers:
-            per[m][key] = value
-    return per
-
-
-def run_models(demos: DemoSet, models: list[str], out: Path, *, seed: int = 0, overrides: dict | None = None,
-               truth: dict | None = None, data_info: dict | None = None, jackknife: bool = True,
-               progress: bool | None = None, final: Path | None = None,
-               checkpoints: Callable[[str], Path] | None = None) -> list[dict[str, Any]]:
-    """Fit each model (with the jackknife) on ``demos`` and write its outputs to ``out/<model>``; returns one record
-    per model: name, folder, result, summary, run time.
-
-    ``out`` may be the staging folder of an :class:`~tscdl_bayes.fileio.OutputFolder` (``tscdl compare``):
-    ``final`` is then where it will live (the paths the outputs record name it), and ``checkpoints(folder_name)``
-    where each model's finished jackknife folds are kept meanwhile, outside the staging folder."""
-    from tscdl_bayes.config import load_model
-    from tscdl_bayes.fileio import OutputFolder
-    from tscdl_bayes.report.outputs import write_outputs
-
-    per = split_overrides(models, overrides or {})
-    presets = []
-    for m in models:  # every preset is checked before any model runs
-        preset = load_model(m)
-        if per[m]:
-            preset = preset.with_overrides(per[m])
-        presets.append(preset)
-    runs = []
-    for m, preset in zip(models, presets):
-        name = _folder_name(m)
-        folder = out / name
-        # written all-or-nothing; finished jackknife folds are kept beside it (or where ``checkpoints`` says)
-        target = OutputFolder(folder, final=None if final is None else Path(final) / name,
-                              checkpoint_dir=None if checkpoints is None else checkpoints(name))
-        seg = preset.build(random_state=seed, jackknife=jackknife, progress=progress)
-        demos.require(seg.modality)
-        started = time.perf_counter()
-        seg.fit(demos, checkpoint_dir=target.checkpoints if jackknife else None)
-        result = seg.result_
-        summary = write_outputs(result, demos, target, segmenter=seg, truth=truth, data_info=data_info,
-                                description=preset.description, started=started)
-        runs.append({"model": result.model, "preset": m, "folder": folder, "result": result, "summary": summary,
-                     "seconds": float(summary["run_time_s"])})
-    return runs
-
-
-def _folder_name(model: str) -> str:
-    name = Path(model).stem if model.endswith(".toml") else model
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-
-
 def _rows(result: SegmentationResult, min_p: float) -> dict[str, list[dict[str, float]]]:
     """Per demo, the transitions a model reports as present (p_exists > min_p), as in its transitions.csv."""
-    from tscdl_bayes.report.outputs import transitions_table
-
     table = transitions_table(result)
     out: dict[str, list[dict[str, float]]] = {}
     for rec in table.to_dict(orient="records"):
@@ -245,20 +167,18 @@ def _interval_figure(data: dict[str, Any], max_rows: int = 40):
 
 def comparison_html(data: dict[str, Any]) -> str:
     """The comparison section of report.html."""
-    from tscdl_bayes.report.html import _f, _png, _table
-
     names = data["names"]
     mkeys = [k for k in METRICS if any(k in m for m in data["models"])]
     heads = ["model", "run time s", "jackknife s", "transitions (P&gt;0.5)", "surviving / all clusters",
              "converged"] + [k.replace("_", " ") for k in mkeys]
-    rows = [[f"<a href='#{html.escape(m['model'])}'>{html.escape(m['model'])}</a>", _f(m["run_time_s"], 1),
-             _f(m.get("jackknife_s"), 1), str(m["n_transitions_p_gt_0.5"]),
-             f"{m['n_surviving_clusters']} / {m['n_clusters']}", _f(m.get("converged"))]
-            + [_f(m.get(k)) for k in mkeys] for m in data["models"]]
-    parts = ["<h2 id='comparison'>Comparison of models (same data, same seed)</h2>", _table(heads, rows)]
+    rows = [[f"<a href='#{html.escape(m['model'])}'>{html.escape(m['model'])}</a>", fmt(m["run_time_s"], 1),
+             fmt(m.get("jackknife_s"), 1), str(m["n_transitions_p_gt_0.5"]),
+             f"{m['n_surviving_clusters']} / {m['n_clusters']}", fmt(m.get("converged"))]
+            + [fmt(m.get(k)) for k in mkeys] for m in data["models"]]
+    parts = ["<h2 id='comparison'>Comparison of models (same data, same seed)</h2>", html_table(heads, rows)]
     fig = _interval_figure(data)
     if fig is not None:
-        parts.append(f"<img alt='intervals per matched transition' src='{_png(fig)}'>")
+        parts.append(f"<img alt='intervals per matched transition' src='{png_uri(fig)}'>")
         if len(data["transitions"]) > 40:
             parts.append(f"<p class='muted'>First 40 of {len(data['transitions'])} matched transitions plotted; "
                          f"all are in comparison.csv.</p>")
@@ -269,16 +189,16 @@ def comparison_html(data: dict[str, Any]) -> str:
             return "–"
         out = f"{f:.0f}"
         if not _missing(r[f"{n}.jk_mean"]):
-            out += f"<br>jk {_f(r[f'{n}.jk_mean'], 1)} &plusmn; {_f(r[f'{n}.jk_sd'], 1)}"
+            out += f"<br>jk {fmt(r[f'{n}.jk_mean'], 1)} &plusmn; {fmt(r[f'{n}.jk_sd'], 1)}"
         if not _missing(r[f"{n}.t_lo"]):
-            out += (f"<br>post. {_f(r[f'{n}.t_mean'], 1)} [{_f(r[f'{n}.t_lo'], 0)}, {_f(r[f'{n}.t_hi'], 0)}]"
-                    f" p={_f(r[f'{n}.p_exists'])}")
+            out += (f"<br>post. {fmt(r[f'{n}.t_mean'], 1)} [{fmt(r[f'{n}.t_lo'], 0)}, {fmt(r[f'{n}.t_hi'], 0)}]"
+                    f" p={fmt(r[f'{n}.p_exists'])}")
         return out
 
     trows = [[html.escape(r["demo"]), f"{r['frame']:.0f}"] + [cell(r, n) for n in names] for r in data["transitions"]]
     parts.append(f"<details open><summary>Transitions matched across models (within &plusmn;{data['tol']:g} frames): "
                  f"frame, jackknife mean &plusmn; sd, posterior mean [interval] and P(exists)</summary>"
-                 + _table(["demo", "frame"] + [html.escape(n) for n in names], trows, left=2) + "</details>")
+                 + html_table(["demo", "frame"] + [html.escape(n) for n in names], trows, left=2) + "</details>")
     return "\n".join(parts)
 
 
@@ -290,8 +210,6 @@ def write_comparison(runs: list[dict[str, Any]], out: Path, demos: DemoSet | Non
     import pandas as pd
 
     from tscdl_bayes.fileio import atomic_file
-    from tscdl_bayes.report.html import write_multi_report
-    from tscdl_bayes.result import _clean
 
     data = comparison_data(runs, tol=tol)
     with atomic_file(out / "models.csv") as fh:
@@ -311,6 +229,28 @@ def write_comparison(runs: list[dict[str, Any]], out: Path, demos: DemoSet | Non
         for r, path in zip(runs, recorded):
             r["result"].posterior_path = path
     return data
+
+
+def write_multi_report(out: str | Path, runs: list[tuple], demos=None, comparison: dict | None = None) -> Path:
+    """``tscdl compare``'s page: the comparison first, then each model's report; ``runs`` holds
+    (result, summary, folder) per model."""
+    out = Path(out)
+    runs = [(*complete_run(Path(folder), result, summary, demos), Path(folder)) for result, summary, folder in runs]
+    names = [r[0].model for r in runs]
+    body = [f"<h1>TSC-DL comparison: {html.escape(', '.join(names))}</h1>",
+            "<nav><a href='#comparison'>comparison</a>"
+            + "".join(f"<a href='#{html.escape(n)}'>{html.escape(n)}</a>" for n in names) + "</nav>"]
+    data: dict[str, Any] = {"models": {}}
+    if comparison:
+        body.append(comparison_html(comparison))
+        data["comparison"] = _clean(comparison)
+    for result, summary, model_demos, folder in runs:
+        part, part_data = model_body(result, summary, model_demos, prefix=f"{result.model}-")
+        body.append(f"<h1 id='{html.escape(result.model)}' style='margin-top:40px'>{html.escape(result.model)} "
+                    f"<span class='muted'>({html.escape(Path(folder).name)}/report.html)</span></h1>")
+        body += part
+        data["models"][result.model] = part_data
+    return write_page(out, "TSC-DL comparison", body, data)
 
 
 def format_comparison(data: dict[str, Any]) -> str:
