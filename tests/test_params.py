@@ -103,7 +103,7 @@ def test_python_objects_are_checked_before_any_work():
     ("slds", "changepoints.inference=hmc", "key 'changepoints.inference' is 'hmc'; use one of svi, nuts"),
     ("bayes-dpgmm", "posterior.event_method=foo", "key 'posterior.event_method' is 'foo'; use one of kmeans, exclusive, dpgmm"),
     ("tscdl-point", "changepoints.truncation=0", "key 'changepoints.truncation' is 0; use an integer >= 1"),
-    ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # gone: issue 12
+    ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # removed: intervals come from the draws
 ])
 def test_cli_bad_settings_exit_2_with_one_line(model, setting, needle, tmp_path, capsys):
     from tscdl_bayes.cli import main
