@@ -8,14 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from tscdl_bayes.config import CHANGEPOINT_MODELS, CLUSTERERS, ModelPreset, _load_class, spec_for
+from tscdl_bayes.catalog import load_class as _load_class
+from tscdl_bayes.config import CHANGEPOINT_MODELS, CLUSTERERS, ModelPreset, spec_for
 from tscdl_bayes.errors import InputError, OptionError
 from tscdl_bayes.params import Float, Int, Parameterised, specs_of
 from tscdl_bayes.segmenter import TSCDL, Segmenter
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 PRESETS = sorted(MODELS.glob("*.toml"))
-TOP_KEYS = {"name", "description"}
+TOP_KEYS = {"name", "summary", "description"}
 
 
 def _keys():
@@ -102,7 +103,7 @@ def test_python_objects_are_checked_before_any_work():
     ("slds", "changepoints.inference=hmc", "key 'changepoints.inference' is 'hmc'; use one of svi, nuts"),
     ("bayes-dpgmm", "posterior.event_method=foo", "key 'posterior.event_method' is 'foo'; use one of kmeans, exclusive, dpgmm"),
     ("tscdl-point", "changepoints.truncation=0", "key 'changepoints.truncation' is 0; use an integer >= 1"),
-    ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # gone since the intervals come from the posterior alone
+    ("bayes-dpgmm", "posterior.interval_pad=-5", "unknown key 'posterior.interval_pad'"),  # removed: intervals come from the draws
 ])
 def test_cli_bad_settings_exit_2_with_one_line(model, setting, needle, tmp_path, capsys):
     from tscdl_bayes.cli import main

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from tscdl_bayes.cli.common import add_run_options, load_task, parse_overrides, set_threads
+from tscdl_bayes.cli.common import add_run_options, load_task, models_help, parse_overrides, set_threads
 
 __all__ = ["add_parser", "main"]
 
@@ -29,12 +29,16 @@ processes or on a Dask cluster with --dask ADDRESS (--dask local starts one here
 
 OUT is written all-or-nothing, like 'tscdl run': into a folder beside it, swapped in when every model is done, so
 a failed or interrupted compare (with --force too) leaves the old OUT as it was; each model's finished jackknife
-folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the next compare."""
+folds are kept beside OUT (.OUT.<model>.checkpoints) meanwhile and reused by the next compare.
+
+{{models}}"""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("compare", help="compare models (each with the jackknife) on the same data and seed",
-                              description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=_DESCRIPTION.format(
+                                  models=models_help("Models (presets in models/, or paths to .toml files):")),
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
     p.add_argument("--models", default=DEFAULT_MODELS, metavar="A,B,...",
@@ -53,13 +57,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tscdl_bayes.errors import InputError
-    from tscdl_bayes.parallel import parallel_backend
-    from tscdl_bayes.report.compare import format_comparison, run_models, write_comparison
-
     import shutil
 
+    from tscdl_bayes.compare import run_models
+    from tscdl_bayes.errors import InputError
     from tscdl_bayes.fileio import OutputFolder
+    from tscdl_bayes.parallel import parallel_backend
+    from tscdl_bayes.report.compare import format_comparison, write_comparison
 
     _limits = set_threads(args.threads)  # noqa: F841
     # the checks of 'tscdl run' (not a file, not DATA, empty unless --force); the comparison is written into a
