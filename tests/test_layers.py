@@ -27,7 +27,7 @@ LAYERS = [
     {"", "errors", "catalog"},
     {"params", "fileio", "parallel", "metrics"},
     {"data", "result", "fitfile"},
-    {"states", "context", "mixture", "inference", "features", "draws"},
+    {"states", "inference", "features", "draws"},
     {"changepoints"},
     {"transitions"},
     {"segmenter", "report"},

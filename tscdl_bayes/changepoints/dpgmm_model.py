@@ -9,7 +9,6 @@ A restart starts the guide from k-means (or the scikit-learn labels) and runs SV
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pyro
@@ -32,9 +31,6 @@ from tscdl_bayes.inference.mixture_components import (
 )
 from tscdl_bayes.inference.stickbreaking import stick_breaking_log_weights
 from tscdl_bayes.inference.svi import SVIFit, auto_guide, guide_posterior, make_elbo, run_svi
-
-if TYPE_CHECKING:
-    from tscdl_bayes.changepoints.dpgmm import BayesDPGMM
 
 __all__ = ["dpgmm_model", "fit_restart"]
 
@@ -69,7 +65,7 @@ def dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, shar
 _INIT_SHIFTS = [0, 1, -1, 2, -2, 3, -3]  # restart r starts k-means at k0 + _INIT_SHIFTS[r % 7] components
 
 
-def fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k0: int, sk_labels,
+def fit_restart(r: int, seed: int, est, Xs: np.ndarray, K: int, k0: int, sk_labels,
                 sub, tau: float, alpha_prior) -> SVIFit:
     """Restart ``r`` of :meth:`BayesDPGMM.fit`, a job of its own (``inference.svi.best_of``): initialise from
     k-means (``k0`` shifted by the restart) or the scikit-learn labels, run SVI, keep a copy of the guide."""

@@ -9,7 +9,6 @@ both assignments enumerated (equal candidate weights, under one ``poutine.scale`
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pyro
@@ -23,9 +22,6 @@ from pyro.ops.indexing import Vindex
 from tscdl_bayes.inference.mixture_components import DTYPE, component_log_prob, fast_float, sample_components
 from tscdl_bayes.inference.stickbreaking import stick_breaking_log_weights
 from tscdl_bayes.inference.svi import SVIFit, auto_guide, guide_posterior, make_elbo, run_svi
-
-if TYPE_CHECKING:
-    from tscdl_bayes.transitions.bayes_clustering import BayesNestedClusterer
 
 __all__ = ["INIT_SHIFTS", "fit_restart", "log_pi", "nested_model"]
 
@@ -79,7 +75,7 @@ def nested_model(A, B, K1, K2, prior_a, prior_b, alpha1, alpha2, scale, weight):
 INIT_SHIFTS = [0, 1, -1, 2, -2]  # a k-means restart r starts at the DP's expected count + INIT_SHIFTS[r % 5]
 
 
-def fit_restart(r: int, seed: int, est: "BayesNestedClusterer", As, Bs, w, n_eff: float, point_labels,
+def fit_restart(r: int, seed: int, est, As, Bs, w, n_eff: float, point_labels,
                 equal: bool, scale: float, wt) -> SVIFit:
     """Restart ``r`` of :meth:`BayesNestedClusterer.fit`, a job of its own (``inference.svi.best_of``): the start
     (the point clustering's labels, or k-means at a shifted count), SVI, and a copy of the guide in ``state``."""

@@ -13,15 +13,11 @@ mixed.
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tscdl_bayes.inference.conjugate import nw_posterior, nw_sample
 from tscdl_bayes.inference.hsmm import hsmm_counts, hsmm_sample
-
-if TYPE_CHECKING:
-    from tscdl_bayes.changepoints.activity.hsmm import ActivityHSMM
 
 __all__ = ["gibbs_globals"]
 
@@ -40,8 +36,8 @@ def _split_rhat(x: np.ndarray) -> float:
     return float(np.sqrt(((n - 1) / n * W + B / n) / W))
 
 
-def gibbs_globals(model: "ActivityHSMM", n_draws: int, seed) -> list[dict[str, np.ndarray]]:
-    """Blocked Gibbs over (theta, z) on the fitted statistics (the module docstring); the kept thetas. The chain is
+def gibbs_globals(model, n_draws: int, seed) -> list[dict[str, np.ndarray]]:
+    """Blocked Gibbs over (theta, z) on a fitted ActivityHSMM's statistics (the module docstring); the kept thetas. The chain is
     kept per seed (and burn, thin) and extended when more draws are asked for, so draw s does not depend on
     ``n_draws``; a refit starts afresh."""
     from tqdm.auto import tqdm

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -29,13 +28,10 @@ from tscdl_bayes.inference.stickbreaking import stick_breaking_weights as stick_
 from tscdl_bayes.inference.svi import SVIFit, best_of, run_svi, seed_everything
 from tscdl_bayes.states import StateSpace, stack_windows
 
-if TYPE_CHECKING:
-    from tscdl_bayes.changepoints.arhmm.model import ARHMM
-
 __all__ = ["ARHMMFit"]
 
 
-def _fit_restart(r: int, seed: int, est: "ARHMM", space: StateSpace, steps: Steps) -> SVIFit:
+def _fit_restart(r: int, seed: int, est: "ARHMMFit", space: StateSpace, steps: Steps) -> SVIFit:
     """Restart ``r`` of the SVI fit, a job of its own (``inference.svi.best_of``): the initialisation from this
     restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``."""
     seed_everything(seed)
@@ -189,7 +185,7 @@ class ARHMMFit:
             raise OptionError("dtype", self.dtype, "one of float32, float64", type(self).__name__)
         return getattr(torch, self.dtype)
 
-    def fit(self, space: StateSpace) -> "ARHMM":
+    def fit(self, space: StateSpace) -> "ARHMMFit":
         if self.n_regimes < 2:
             raise OptionError("n_regimes", self.n_regimes, "an integer >= 2", type(self).__name__)
         if self.emission_df > 0 and self._rank:
