@@ -1,4 +1,5 @@
-"""``tscdl synth OUT``: write the paper's synthetic point-robot task (Section V-B.1, Fig. 4) as a demo folder."""
+"""``tscdl synth OUT``: write a synthetic task as a demo folder -- the paper's point robot (Section V-B.1, Fig. 4),
+or scripted pick-and-place demonstrations simulated in MuJoCo (``--task pick-place``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ from tscdl_bayes.fileio import OutputFolder
 __all__ = ["add_parser", "main"]
 
 _DESCRIPTION = """\
-Generate the synthetic task of the TSC-DL paper (Section V-B.1, Fig. 4) and write it as a demo folder.
+Generate a synthetic task and write it as a demo folder. Two tasks (--task):
+
+point-robot (the default): the synthetic task of the TSC-DL paper (Section V-B.1, Fig. 4).
 
 A point robot in the plane starts on target 1 and visits targets 2..5 in order -- (1,1), (3,10), (5,2), (7,9),
 (10,1) -- in straight-line steps of length 1; it lands on each target, dwells one frame, and after the last target
@@ -27,7 +30,18 @@ The paper's four conditions:
 Add --video to render frames (needed for visual features), and --target-noise for the varied targets of Fig. 4 (B).
 
 OUT gets the demo folder plus truth.csv (columns demo,frame; 1-based frames of the true transitions) and
-synth.json (the settings and each demo's targets)."""
+synth.json (the settings and each demo's targets).
+
+pick-place: scripted pick-and-place demonstrations simulated in MuJoCo (needs the 'sim' extra: pip install
+mujoco). An xyz gantry with a wrist and a two-finger gripper picks a box up and puts it on a target, in six
+phases labelled per frame: reach, grasp, lift, transport, place, release. Demos differ in skill level (expert,
+intermediate, novice in demos.csv: speed, smoothness, pauses), box and target positions, controller noise and
+script: with 2 or more demos one skips the lift and about one in four misses its first grasp, re-reaches and
+grasps again. Kinematics at 30 Hz: joints x, y, z, yaw, finger_l, finger_r; end effector ee_x, ee_y, ee_z and
+quaternion ee_qw..ee_qz; gripper opening. --video renders a fixed camera (video frame i = row i; --size), and
+--hide gripper drops finger_l, finger_r and gripper (the hidden-gripper condition: only the camera sees whether the
+box is held). truth.csv as above (the last frame of each labelled phase); synth.json holds each demo's draws.
+Options of one task are errors with the other."""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -38,6 +52,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("out", metavar="OUT", type=Path, help="output folder (must not exist or be empty, unless --force)")
+    p.add_argument("--task", choices=TASKS, default=TASKS[0],
+                   help="point-robot (the paper's Fig. 4; the default) or pick-place (MuJoCo, 30 Hz)")
     p.add_argument("--demos", type=int, default=5, metavar="N", help="number of demonstrations (default 5, as in the paper)")
     p.add_argument(
         "--control-noise",
@@ -73,16 +89,45 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="frames the robot stays on the last target after its dwell, so the 4th transition is observable "
         "(default 4, at least 1)",
     )
+    p.add_argument("--size", default=None, metavar="WxH",
+                   help="pick-place: video frame size in pixels (default 160x120)")
+    p.add_argument("--hide", action="append", default=None, metavar="PART",
+                   help="pick-place: drop PART's columns from the kinematics; 'gripper' drops finger_l, finger_r and "
+                   "gripper (the hidden-gripper condition)")
+    p.add_argument("--speed", type=float, default=None, metavar="F",
+                   help="pick-place: play every script F times faster (0.25-4, default 1; shorter demos)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0); same seed, same data")
     p.add_argument("--force", action="store_true", help="replace OUT if it exists and is not empty")
     return p
 
 
+#: the tasks ``--task`` chooses from (the first is the default)
+TASKS = ("point-robot", "pick-place")
+_POINT_ONLY = {"--control-noise": ("control_noise", 0.0), "--sensor-noise": ("sensor_noise", 0.0),
+               "--target-noise": ("target_noise", False), "--hide-y": ("hide_y", False),
+               "--image-size": ("image_size", 64), "--hold": ("hold", 4)}
+_PICK_ONLY = {"--size": "size", "--hide": "hide", "--speed": "speed"}
+
+
+def _check_task_options(args: argparse.Namespace) -> None:
+    if args.task == "pick-place":
+        given = [flag for flag, (attr, default) in _POINT_ONLY.items() if getattr(args, attr) != default]
+        other, fix = "point-robot", "leave it out (pick-place has its own noise and sizes: --size, --hide gripper)"
+    else:
+        given = [flag for flag, attr in _PICK_ONLY.items() if getattr(args, attr) is not None]
+        other, fix = "pick-place", "add --task pick-place, or leave it out"
+    if given:
+        raise InputError(given[0], f"is an option of --task {other}, not of --task {args.task}", fix)
+
+
 def main(args: argparse.Namespace) -> int:
+    # Check the output folder and the options before doing any work, so a bad call writes nothing.
+    OutputFolder(args.out, force=args.force)
+    _check_task_options(args)
+    if args.task == "pick-place":
+        return _pick_place(args)
     from tscdl_bayes.data.synthetic import synthesize
 
-    # Check the output folder before doing any work, so a bad call writes nothing.
-    OutputFolder(args.out, force=args.force)
     if args.demos < 1:
         raise InputError("--demos", f"must be at least 1, got {args.demos}")
     for flag, value in (("--control-noise", args.control_noise), ("--sensor-noise", args.sensor_noise)):
@@ -129,4 +174,39 @@ def _summary(task, out: Path) -> str:
         f"at {s['rate_hz']:g} Hz; kinematics {columns}{' (y hidden)' if s['hide_y'] else ''}; {condition}; "
         f"seed {s['seed']}) to {out}:{video} labels 1-4 per reach and 5 for the final hold (the last dwell + {s['hold']} frames); "
         f"{n_true} true transitions (4 per demo) in truth.csv as 1-based frames; settings in synth.json."
+    )
+
+
+def _pick_place(args: argparse.Namespace) -> int:
+    from tscdl_bayes.data.manipulation.task import DEFAULT_SIZE, generate
+
+    task = generate(
+        args.demos,
+        seed=args.seed,
+        video=args.video,
+        size=args.size if args.size is not None else DEFAULT_SIZE,
+        hide=tuple(args.hide or ()),
+        speed=1.0 if args.speed is None else args.speed,
+    )
+    out = task.write(args.out, overwrite=args.force)
+    print(_pick_place_summary(task, out))
+    return 0
+
+
+def _pick_place_summary(task, out: Path) -> str:
+    s = task.settings
+    lengths = task.demos.n_frames
+    variants = [v["variant"] for v in task.info.values()]
+    skills = [v["skill"] for v in task.info.values()]
+    mix = ", ".join(f"{skills.count(k)} {k}" for k in ("expert", "intermediate", "novice") if k in skills)
+    scripts = ", ".join(f"{variants.count(k)} {k}" for k in ("normal", "regrasp", "skip-lift") if k in variants)
+    hidden = f" ({', '.join(s['hide'])} hidden)" if s["hide"] else ""
+    video = (f" one {s['size'][0]}x{s['size'][1]} AVI video per demo (30 fps, frame i = row i);"
+             if task.videos is not None else " no video (add --video for visual features);")
+    n_true = sum(len(v) for v in task.truth.values())
+    return (
+        f"Wrote {len(task.demos)} pick-place demos ({task.demos.ids[0]}..{task.demos.ids[-1]}, "
+        f"{lengths.min()}-{lengths.max()} frames at {s['rate_hz']:g} Hz; {len(s['columns'])} kinematic columns"
+        f"{hidden}; skills {mix}; scripts {scripts}; seed {s['seed']}) to {out}:{video} labels per frame from the "
+        f"script's phases; {n_true} true transitions in truth.csv as 1-based frames; settings in synth.json."
     )
