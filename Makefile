@@ -22,7 +22,7 @@ $(PY):
 # torch and torchvision come first, pinned, so pip takes them from this machine's disk.
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet torch==2.14.1 torchvision==0.29.1
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[dev,sim]"
 	touch $(STAMP)
 
 demo: $(STAMP)

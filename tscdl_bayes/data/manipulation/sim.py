@@ -89,7 +89,8 @@ def _renderer(mujoco, model, width: int, height: int):
         return mujoco.Renderer(model, height, width)
     except Exception as exc:  # noqa: BLE001 -- any failure of the GL stack is the same problem to the user
         backend = os.environ.get("MUJOCO_GL", "")
-        raise InputError("--video", f"MuJoCo cannot render offscreen with MUJOCO_GL={backend!r} ({exc})",
+        how = f"with MUJOCO_GL={backend!r}" if backend else "(mujoco was imported before MUJOCO_GL was set)"
+        raise InputError("--video", f"MuJoCo cannot render offscreen {how}: {exc}",
                          "set MUJOCO_GL=egl or MUJOCO_GL=osmesa before starting, or leave out --video") from None
 
 
