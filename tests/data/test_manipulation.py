@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
 import pytest
 
-# (not importorskip: importing mujoco here, before the task picks its headless GL backend, would fix it to GLFW)
-if importlib.util.find_spec("mujoco") is None:
-    pytest.skip("the pick-place task needs mujoco (the 'sim' extra)", allow_module_level=True)
+pytest.importorskip("mujoco")
 
 from tscdl_bayes.cli import main  # noqa: E402
 from tscdl_bayes.data.load import load_demos  # noqa: E402

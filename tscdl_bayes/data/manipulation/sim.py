@@ -5,16 +5,13 @@ the position actuators' controls, evaluated at every physics step. After each fr
 the joints, the end-effector site's position and orientation (a unit quaternion, w >= 0) and the gripper opening;
 with rendering on, the fixed camera's frame of the same state, so video frame i shows kinematics row i.
 
-MuJoCo is imported lazily (it is the optional ``sim`` extra). Offscreen rendering needs an OpenGL backend chosen
-before ``import mujoco``: when ``MUJOCO_GL`` is unset this module tries EGL, then OSMesa, each in a throw-away
-subprocess, and keeps the first that renders; when none does, asking for video is an InputError.
+MuJoCo is imported lazily (it is the optional ``sim`` extra). Rendering runs in a child process
+(:mod:`~tscdl_bayes.data.manipulation.worker`), which picks the OpenGL backend.
 """
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 
@@ -36,47 +33,13 @@ COLUMNS = ("x", "y", "z", "yaw", "finger_l", "finger_r", "ee_x", "ee_y", "ee_z",
 #: The columns that show the gripper's state (dropped by the hidden-gripper condition).
 GRIPPER_COLUMNS = ("finger_l", "finger_r", "gripper")
 
-_PROBE = (
-    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>');"
-    "r = mujoco.Renderer(m, 8, 8); d = mujoco.MjData(m); r.update_scene(d); r.render()"
-)
-_BACKENDS = ("egl", "osmesa")
-_probe_errors: dict[str, str] = {}
-
-
-def _probe(backend: str) -> bool:
-    env = {**os.environ, "MUJOCO_GL": backend}
-    env.pop("PYOPENGL_PLATFORM", None)
-    try:
-        proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        _probe_errors[backend] = str(exc)
-        return False
-    if proc.returncode != 0:
-        lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
-        _probe_errors[backend] = lines[-1] if lines else f"exit code {proc.returncode}"
-    return proc.returncode == 0
-
-
 def _no_mujoco() -> InputError:
     return InputError("--task pick-place", "needs the MuJoCo simulator, which is not installed",
                       "pip install 'tscdl-bayes[sim]' (or pip install mujoco)")
 
 
-def load_mujoco(render: bool = False):
-    """Import and return the ``mujoco`` module, first choosing an offscreen backend when ``render`` needs one."""
-    if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL"):
-        if render:
-            backend = next((b for b in _BACKENDS if _probe(b)), None)
-            if backend is None:
-                if any("No module named" in e for e in _probe_errors.values()):
-                    raise _no_mujoco()
-                tried = "; ".join(f"{b}: {e}" for b, e in _probe_errors.items())
-                raise InputError("--video", f"MuJoCo cannot render offscreen on this machine ({tried})",
-                                 "install EGL (libegl1) or OSMesa (libosmesa6) drivers, or leave out --video")
-            os.environ["MUJOCO_GL"] = backend
-        else:
-            os.environ["MUJOCO_GL"] = _BACKENDS[0]  # so that a later render in this process has a headless backend
+def load_mujoco():
+    """Import and return the ``mujoco`` module (an InputError naming the ``sim`` extra when it is missing)."""
     try:
         import mujoco
     except ImportError:
@@ -89,9 +52,8 @@ def _renderer(mujoco, model, width: int, height: int):
         return mujoco.Renderer(model, height, width)
     except Exception as exc:  # noqa: BLE001 -- any failure of the GL stack is the same problem to the user
         backend = os.environ.get("MUJOCO_GL", "")
-        how = f"with MUJOCO_GL={backend!r}" if backend else "(mujoco was imported before MUJOCO_GL was set)"
-        raise InputError("--video", f"MuJoCo cannot render offscreen {how}: {exc}",
-                         "set MUJOCO_GL=egl or MUJOCO_GL=osmesa before starting, or leave out --video") from None
+        raise InputError("--video", f"MuJoCo cannot render offscreen with MUJOCO_GL={backend!r}: {exc}",
+                         "install EGL (libegl1) or OSMesa (libosmesa6) drivers, or leave out --video") from None
 
 
 @dataclass
@@ -113,7 +75,7 @@ class Simulator:
     context)."""
 
     def __init__(self, size: tuple[int, int] | None = None):
-        self.mujoco = mujoco = load_mujoco(render=size is not None)
+        self.mujoco = mujoco = load_mujoco()
         width, height = size if size is not None else (160, 120)
         self.model = mujoco.MjModel.from_xml_string(scene_xml(width=width, height=height))
         self.data = mujoco.MjData(self.model)

@@ -31,7 +31,8 @@ import numpy as np
 
 from tscdl_bayes.data.demo import Demonstration, DemoSet
 from tscdl_bayes.data.manipulation.script import PHASES, SKILLS, plan_demo, setpoint_noise
-from tscdl_bayes.data.manipulation.sim import COLUMNS, GRIPPER_COLUMNS, RATE_HZ, Simulator
+from tscdl_bayes.data.manipulation.sim import COLUMNS, GRIPPER_COLUMNS, RATE_HZ
+from tscdl_bayes.data.manipulation.worker import simulate_all
 from tscdl_bayes.errors import InputError
 
 __all__ = [
@@ -173,39 +174,41 @@ def generate(
     keep = [j for j, c in enumerate(COLUMNS) if c not in dropped]
     columns = tuple(COLUMNS[j] for j in keep)
     width = max(2, len(str(n_demos)))
+    ids = [f"demo{i + 1:0{width}d}" for i in range(n_demos)]
+    draws, jobs = [], []
+    for i, rng in enumerate(demo_root.spawn(n_demos)):
+        scene_rng, script_rng, noise_rng = rng.spawn(3)
+        box_xy = np.array([scene_rng.uniform(*_BOX_X), scene_rng.uniform(*_BOX_Y)])
+        box_yaw = float(scene_rng.uniform(-math.pi, math.pi))
+        target_xy = np.array([scene_rng.uniform(*_TARGET_X), scene_rng.uniform(*_TARGET_Y)])
+        skill = SKILLS[skills[i]]
+        tempo = float(script_rng.uniform(0.9, 1.1)) / speed
+        timeline = plan_demo(skill, box_xy, box_yaw, target_xy, script_rng, variant=variants[i], tempo=tempo)
+        n_frames = int(math.floor(timeline.duration * RATE_HZ)) + 1
+        noise = setpoint_noise(n_frames, skill, RATE_HZ, noise_rng)
+        jobs.append((timeline, noise, box_xy, box_yaw, target_xy))
+        draws.append((box_xy, box_yaw, target_xy))
+    recordings = simulate_all(jobs, size if video else None)
     demos, truth, videos, info = [], {}, {}, {}
-    physics_s = render_s = 0.0
-    with Simulator(size if video else None) as sim:
-        for i, rng in enumerate(demo_root.spawn(n_demos)):
-            demo_id = f"demo{i + 1:0{width}d}"
-            scene_rng, script_rng, noise_rng = rng.spawn(3)
-            box_xy = np.array([scene_rng.uniform(*_BOX_X), scene_rng.uniform(*_BOX_Y)])
-            box_yaw = float(scene_rng.uniform(-math.pi, math.pi))
-            target_xy = np.array([scene_rng.uniform(*_TARGET_X), scene_rng.uniform(*_TARGET_Y)])
-            skill = SKILLS[skills[i]]
-            tempo = float(script_rng.uniform(0.9, 1.1)) / speed
-            timeline = plan_demo(skill, box_xy, box_yaw, target_xy, script_rng, variant=variants[i], tempo=tempo)
-            n_frames = int(math.floor(timeline.duration * RATE_HZ)) + 1
-            noise = setpoint_noise(n_frames, skill, RATE_HZ, noise_rng)
-            rec = sim.run(timeline, noise, box_xy, box_yaw, target_xy)
-            physics_s += rec.physics_s
-            render_s += rec.render_s
-            labels = np.asarray(rec.labels)
-            demos.append(Demonstration(id=demo_id, kinematics=rec.kinematics[:, keep], columns=columns, labels=labels,
-                                       rate_hz=RATE_HZ, skill=skills[i], source=f"pick-place {demo_id}"))
-            truth[demo_id] = np.flatnonzero(labels[:-1] != labels[1:]).astype(int)
-            if video:
-                videos[demo_id] = rec.frames
-            info[demo_id] = {
-                "skill": skills[i],
-                "variant": variants[i],
-                "box_xy": np.round(box_xy, 6).tolist(),
-                "box_yaw": round(box_yaw, 6),
-                "target_xy": np.round(target_xy, 6).tolist(),
-                "box_final_xyz": np.round(rec.box_final, 6).tolist(),
-                "placed_within_m": round(float(np.linalg.norm(rec.box_final[:2] - target_xy)), 6),
-                "n_frames": n_frames,
-            }
+    for i, (demo_id, rec, (box_xy, box_yaw, target_xy)) in enumerate(zip(ids, recordings, draws)):
+        labels = np.asarray(rec.labels)
+        demos.append(Demonstration(id=demo_id, kinematics=rec.kinematics[:, keep], columns=columns, labels=labels,
+                                   rate_hz=RATE_HZ, skill=skills[i], source=f"pick-place {demo_id}"))
+        truth[demo_id] = np.flatnonzero(labels[:-1] != labels[1:]).astype(int)
+        if video:
+            videos[demo_id] = rec.frames
+        info[demo_id] = {
+            "skill": skills[i],
+            "variant": variants[i],
+            "box_xy": np.round(box_xy, 6).tolist(),
+            "box_yaw": round(box_yaw, 6),
+            "target_xy": np.round(target_xy, 6).tolist(),
+            "box_final_xyz": np.round(rec.box_final, 6).tolist(),
+            "placed_within_m": round(float(np.linalg.norm(rec.box_final[:2] - target_xy)), 6),
+            "n_frames": len(labels),
+        }
+    physics_s = sum(r.physics_s for r in recordings)
+    render_s = sum(r.render_s for r in recordings)
     settings = {
         "task": "pick-place: scripted gantry pick-and-place simulated in MuJoCo",
         "n_demos": n_demos,
