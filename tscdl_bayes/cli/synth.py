@@ -60,7 +60,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         metavar="D1",
-        help="control-noise VARIANCE d1: x(t+1) = x(t) + u(t) + v, v ~ N(0, d1) on every unit step; the paper uses "
+        help="point-robot: control-noise VARIANCE d1: x(t+1) = x(t) + u(t) + v, v ~ N(0, d1) on every unit step; the paper uses "
         "0.25 (default 0: none)",
     )
     p.add_argument(
@@ -68,25 +68,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         metavar="D2",
-        help="sensor-noise VARIANCE d2 added to the recorded kinematics only (the video shows the true position); "
+        help="point-robot: sensor-noise VARIANCE d2 added to the recorded kinematics only (the video shows the true position); "
         "the paper uses 0.25 (default 0: none)",
     )
     p.add_argument(
         "--target-noise",
         action="store_true",
-        help="perturb every target by U(-1, 1) per coordinate, drawn per demo (Fig. 4 (B))",
+        help="point-robot: perturb every target by U(-1, 1) per coordinate, drawn per demo (Fig. 4 (B))",
     )
-    p.add_argument("--hide-y", action="store_true", help="record only the x coordinate (the paper's partial observation)")
-    p.add_argument("--video", action="store_true", help="also write one video per demo (AVI, 10 fps, one frame per step)")
+    p.add_argument("--hide-y", action="store_true", help="point-robot: record only the x coordinate (the paper's partial observation)")
+    p.add_argument("--video", action="store_true", help="also write one video per demo (AVI, one frame per kinematics row: 10 fps for "
+                   "point-robot, 30 fps for pick-place)")
     p.add_argument(
-        "--image-size", type=int, default=64, metavar="PX", help="side of the square video frames in pixels (default 64)"
+        "--image-size", type=int, default=64, metavar="PX", help="point-robot: side of the square video frames in pixels (default 64)"
     )
     p.add_argument(
         "--hold",
         type=int,
         default=4,
         metavar="N",
-        help="frames the robot stays on the last target after its dwell, so the 4th transition is observable "
+        help="point-robot: frames the robot stays on the last target after its dwell, so the 4th transition is observable "
         "(default 4, at least 1)",
     )
     p.add_argument("--size", default=None, metavar="WxH",

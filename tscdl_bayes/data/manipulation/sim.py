@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from tscdl_bayes.data.manipulation.scene import (
-    BOX_HALF, CAMERA, FINGER_TRAVEL, JOINTS, TIMESTEP, box_quat, opening, scene_xml,
+    BOX_HALF,
+    CAMERA,
+    FINGER_TRAVEL,
+    JOINTS,
+    TIMESTEP,
+    box_quat,
+    opening,
+    scene_xml,
 )
 from tscdl_bayes.data.manipulation.script import Timeline
 from tscdl_bayes.errors import InputError

@@ -30,7 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.data.demo import Demonstration, DemoSet
-from tscdl_bayes.data.manipulation.script import PHASES, SKILLS, plan_demo, setpoint_noise
+from tscdl_bayes.data.manipulation.script import (
+    PHASES,
+    SKILLS,
+    plan_demo,
+    setpoint_noise,
+)
 from tscdl_bayes.data.manipulation.sim import COLUMNS, GRIPPER_COLUMNS, RATE_HZ
 from tscdl_bayes.data.manipulation.worker import simulate_all
 from tscdl_bayes.errors import InputError

@@ -43,7 +43,7 @@ def _child(size, jobs, backend: str, tmp: Path) -> tuple[str, object]:
         p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}
     env.pop("PYOPENGL_PLATFORM", None)  # let mujoco's backend set the matching one
     proc = subprocess.run([sys.executable, "-m", "tscdl_bayes.data.manipulation.worker", str(job_file),
-                           str(out_file)], env=env, capture_output=True, text=True)
+                           str(out_file)], check=False, env=env, capture_output=True, text=True)
     if out_file.is_file():
         status, value = pickle.loads(out_file.read_bytes())
         if status == "error":
