@@ -14,7 +14,7 @@ from tscdl_bayes.data.load import load_demos  # noqa: E402
 from tscdl_bayes.data.manipulation.script import PHASES  # noqa: E402
 from tscdl_bayes.data.manipulation.sim import COLUMNS, GRIPPER_COLUMNS  # noqa: E402
 from tscdl_bayes.data.manipulation.task import REPORT_SEEDS, TUNING_SEEDS, generate  # noqa: E402
-from tscdl_bayes.data.video import count_frames  # noqa: E402
+from tscdl_bayes.data.video import count_frames, read_frames  # noqa: E402
 
 SMALL = ["--task", "pick-place", "--demos", "3", "--seed", "7", "--speed", "2"]
 EXPECTED_RUNS = {
@@ -73,9 +73,22 @@ def test_every_demo_puts_the_box_on_its_target(folder):
         assert abs(item["box_final_xyz"][2] - 0.02) < 0.003  # resting on the table
 
 
-def test_video_frames_match_kinematics_rows(folder):
+def _red_centroid(frame) -> np.ndarray:
+    """(row, col) centre of the box's red pixels in an RGB frame (the box is the only red thing in the scene)."""
+    f = frame.astype(int)
+    mask = (f[..., 0] > 150) & (f[..., 1] < 90) & (f[..., 2] < 90)
+    assert mask.sum() >= 3, "the box is not in view"
+    return np.argwhere(mask).mean(0)
+
+
+def test_video_frames_match_kinematics_rows_and_show_the_box_carried(folder):
     for d in load_demos(folder):
-        assert count_frames(folder / "video" / f"{d.id}.avi") == d.n_frames
+        path = folder / "video" / f"{d.id}.avi"
+        assert count_frames(path) == d.n_frames
+        frames = list(read_frames(path, [0, d.n_frames - 1]))
+        assert frames[0].shape == (48, 64, 3)
+        # the box starts left of the camera's centre (x < -0.04 m) and ends on a target right of it (x > 0.05 m)
+        assert _red_centroid(frames[-1])[1] - _red_centroid(frames[0])[1] > 5
 
 
 def test_regrasp_and_skip_variants_appear(folder):
@@ -143,3 +156,18 @@ def test_bad_arguments_exit_2_and_write_nothing(tmp_path, capsys, extra):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error" in err
     assert not out.exists()
+
+
+def test_no_offscreen_backend_is_an_input_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
+    out = tmp_path / "v"
+    assert main(["synth", str(out), *SMALL, "--demos", "1", "--video"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--video: MuJoCo cannot render offscreen" in err and "no-such-backend" in err
+    assert not out.exists()
+
+
+def test_missing_mujoco_names_the_sim_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "mujoco", None)  # import mujoco now raises ImportError
+    assert main(["synth", str(tmp_path / "m"), *SMALL, "--demos", "1"]) == 2
+    assert "tscdl-bayes[sim]" in capsys.readouterr().err
