@@ -158,6 +158,19 @@ def _assign(n: int, rng: np.random.Generator) -> tuple[list[str], list[str]]:
     return skills, variants
 
 
+def _job(rng: np.random.Generator, skill: str, variant: str, speed: float) -> tuple:
+    """One demo's draws from its own stream: (timeline, noise, box_xy, box_yaw, target_xy) for the simulator."""
+    scene_rng, script_rng, noise_rng = rng.spawn(3)
+    box_xy = np.array([scene_rng.uniform(*_BOX_X), scene_rng.uniform(*_BOX_Y)])
+    box_yaw = float(scene_rng.uniform(-math.pi, math.pi))
+    target_xy = np.array([scene_rng.uniform(*_TARGET_X), scene_rng.uniform(*_TARGET_Y)])
+    tempo = float(script_rng.uniform(0.9, 1.1)) / speed
+    timeline = plan_demo(SKILLS[skill], box_xy, box_yaw, target_xy, script_rng, variant=variant, tempo=tempo)
+    n_frames = int(math.floor(timeline.duration * RATE_HZ)) + 1
+    noise = setpoint_noise(n_frames, SKILLS[skill], RATE_HZ, noise_rng)
+    return timeline, noise, box_xy, box_yaw, target_xy
+
+
 def generate(
     n_demos: int = 6,
     *,
@@ -180,22 +193,10 @@ def generate(
     columns = tuple(COLUMNS[j] for j in keep)
     width = max(2, len(str(n_demos)))
     ids = [f"demo{i + 1:0{width}d}" for i in range(n_demos)]
-    draws, jobs = [], []
-    for i, rng in enumerate(demo_root.spawn(n_demos)):
-        scene_rng, script_rng, noise_rng = rng.spawn(3)
-        box_xy = np.array([scene_rng.uniform(*_BOX_X), scene_rng.uniform(*_BOX_Y)])
-        box_yaw = float(scene_rng.uniform(-math.pi, math.pi))
-        target_xy = np.array([scene_rng.uniform(*_TARGET_X), scene_rng.uniform(*_TARGET_Y)])
-        skill = SKILLS[skills[i]]
-        tempo = float(script_rng.uniform(0.9, 1.1)) / speed
-        timeline = plan_demo(skill, box_xy, box_yaw, target_xy, script_rng, variant=variants[i], tempo=tempo)
-        n_frames = int(math.floor(timeline.duration * RATE_HZ)) + 1
-        noise = setpoint_noise(n_frames, skill, RATE_HZ, noise_rng)
-        jobs.append((timeline, noise, box_xy, box_yaw, target_xy))
-        draws.append((box_xy, box_yaw, target_xy))
+    jobs = [_job(rng, skills[i], variants[i], speed) for i, rng in enumerate(demo_root.spawn(n_demos))]
     recordings = simulate_all(jobs, size if video else None)
     demos, truth, videos, info = [], {}, {}, {}
-    for i, (demo_id, rec, (box_xy, box_yaw, target_xy)) in enumerate(zip(ids, recordings, draws)):
+    for i, (demo_id, rec, (_, _, box_xy, box_yaw, target_xy)) in enumerate(zip(ids, recordings, jobs)):
         labels = np.asarray(rec.labels)
         demos.append(Demonstration(id=demo_id, kinematics=rec.kinematics[:, keep], columns=columns, labels=labels,
                                    rate_hz=RATE_HZ, skill=skills[i], source=f"pick-place {demo_id}"))
