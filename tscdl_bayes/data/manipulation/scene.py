@@ -1,13 +1,14 @@
 """The MuJoCo scene of the pick-and-place task: an xyz gantry with a wrist and a two-finger gripper, a box, a target.
 
 Everything is written here as one MJCF string; each demonstration puts the box (its free joint) and the target
-(its geom's position) where it wants them before it starts. Units are metres, kilograms, seconds and radians; z is up, the table top is z = 0.
+(its geom's position) where it wants them before it starts. Units are metres, kilograms, seconds and radians; z is
+up, the table top is z = 0.
 
 * The gantry: three slide joints ``x``, ``y``, ``z`` carry the wrist; a hinge ``yaw`` turns it about z. Their
   origin is chosen so that ``(x, y, z)`` *is* the end-effector point (the site ``ee`` between the finger pads).
 * The gripper: two fingers on slide joints ``finger_l``, ``finger_r`` (0 = open, :data:`FINGER_TRAVEL` = closed,
   each moving inwards along the wrist's x axis). The opening between the pads is
-  ``2 * (FINGER_REACH - finger)`` per side, i.e. :func:`opening`.
+  ``(FINGER_REACH - finger_l) + (FINGER_REACH - finger_r)`` (:func:`opening`).
 * Six position actuators, one per joint, whose controls are the joint set-points the script writes.
 * The box: a free body (a cube of side ``2 * BOX_HALF``); the target: a flat green disc, visual only.
 * The camera ``front``: fixed, in front of and above the table, looking at the workspace.
