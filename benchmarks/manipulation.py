@@ -9,13 +9,14 @@ condition (``hide=("gripper",)``) -- with 160x120 video, and cached under ``benc
 - ruptures ``Pelt(model="rbf")``, penalty ``d log n`` (not tuned on labels), one fit per demo;
 - ruptures ``KernelCPD(kernel="rbf")`` **told each demo's true number of transitions** (an upper reference);
 - hmmlearn ``GaussianHMM`` (diagonal), fitted on all demos, told the number of distinct phases;
-- ClaSP (claspy): a slot only -- claspy cannot be installed in this venv, so its rows say so.
+- claspy's ``BinaryClaSPSegmentation`` (count-free), in the environment of its own that ``make bench`` builds.
 
 and on the hidden-gripper condition, tscdl-point on K (kinematics), K+Z and Z (dense SIFT, PCA-5 visual features
 from the videos, as ``benchmarks/features_synthetic.py``): only the camera sees whether the box is held.
 
 Scores (pooled over a seed's demos): boundary F1 within +-TOL frames, frame NMI of the implied segments, segment
-covering, predicted/true transition counts. The time spent simulating and rendering is printed beside the rest.
+covering (:func:`tscdl_bayes.metrics.covering_many`), predicted/true transition counts and the median over demos of
+their ratio. The time spent simulating and rendering is printed beside the rest.
 
     python benchmarks/manipulation.py [--seeds report|tuning] [--demos 8] [--models a,b] [--no-peers] [--threads 1]
 """
@@ -35,7 +36,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from real_signals import PEERS, run_preset, score  # noqa: E402
 
-from tscdl_bayes import metrics  # noqa: E402
 from tscdl_bayes.data.load import load_demos  # noqa: E402
 from tscdl_bayes.data.manipulation.task import REPORT_SEEDS, TUNING_SEEDS, generate  # noqa: E402
 
@@ -58,34 +58,8 @@ class _Task:
     tol = TOL
 
 
-def covering(true_labels, pred_segments) -> float:
-    """Segment covering (Arbelaez et al. 2011; van den Burg & Williams 2020): sum over true segments A of
-    |A| max_A' Jaccard(A, A'), over all frames. Segments are maximal runs of one label.
-
-    TODO: use tscdl_bayes.metrics.covering once it exists.
-    """
-
-    def runs(labels):
-        labels = np.asarray(labels)
-        cuts = np.flatnonzero(labels[:-1] != labels[1:]) + 1
-        edges = np.concatenate([[0], cuts, [len(labels)]])
-        return list(zip(edges[:-1], edges[1:]))
-
-    total = frames = 0.0
-    for t, p in zip(true_labels, pred_segments):
-        pred = runs(p)
-        for a0, a1 in runs(t):
-            best = max((max(0, min(a1, b1) - max(a0, b0)) / (max(a1, b1) - min(a0, b0)) for b0, b1 in pred))
-            total += (a1 - a0) * best
-        frames += len(t)
-    return total / frames if frames else float("nan")
-
-
 def _scores(demos, preds) -> dict:
-    s = score(demos, preds, TOL)
-    segs = [metrics.segments_from_transitions(p, d.n_frames) for p, d in zip(preds, demos)]
-    s["covering"] = covering([d.labels for d in demos], segs)
-    return s
+    return score(demos, preds, TOL)  # F1, NMI, covering, counts and their median ratio, as real_signals.py
 
 
 def _folder(seed: int, n_demos: int, hide: tuple[str, ...]) -> tuple[Path, dict]:
@@ -114,9 +88,35 @@ def _tscdl_point(demos, modality: str, seed: int):
     return [np.sort(np.asarray(pred[d], dtype=int)) for d in demos.ids]
 
 
-def _row(seed, condition, method, s, seconds) -> str:
+def _row(seed, condition, method, s, seconds, rows: list) -> str:
+    rows.append({**s, "seed": seed, "condition": condition, "method": method, "seconds": seconds})
     return (f"{seed:>4} {condition:<15s} {method:<22s} {s['f1']:5.2f} {s['nmi']:5.2f} {s['covering']:5.2f} "
-            f"{s['n_pred']:5d}/{s['n_true']:<4d} {seconds:7.1f}")
+            f"{s['n_pred']:5d}/{s['n_true']:<4d} {s['count_ratio']:5.2f} {seconds:7.1f}")
+
+
+def _pooled(rows: list) -> None:
+    """Means over seeds per condition and method, and the default preset against KernelCPD told the count."""
+    from tscdl_bayes.config import DEFAULT_MODEL
+
+    print(f"\nmeans over seeds{'':24s} {'F1':>5s} {'NMI':>5s} {'cov':>5s} {'med':>5s} {'s':>7s}")
+    keys = list(dict.fromkeys((r["condition"], r["method"]) for r in rows))
+    mean = {}
+    for cond, method in keys:
+        rs = [r for r in rows if (r["condition"], r["method"]) == (cond, method)]
+        mean[cond, method] = {k: float(np.mean([r[k] for r in rs])) for k in ("f1", "nmi", "covering", "count_ratio",
+                                                                            "seconds")}
+        m = mean[cond, method]
+        print(f"{cond:<15s} {method:<22s} {m['f1']:5.2f} {m['nmi']:5.2f} {m['covering']:5.2f} {m['count_ratio']:5.2f} "
+              f"{m['seconds']:7.1f}   ({len(rs)} seeds)")
+    ref, own = mean.get(("all", "kernelcpd-told-count")), mean.get(("all", DEFAULT_MODEL))
+    if ref and own:
+        ok = own["f1"] >= ref["f1"] and own["covering"] >= ref["covering"] and 0.8 <= own["count_ratio"] <= 1.25
+        print(f"the default ({DEFAULT_MODEL}) against KernelCPD told the count: F1 {own['f1']:.2f} vs {ref['f1']:.2f}, "
+              f"covering {own['covering']:.2f} vs {ref['covering']:.2f}, median count ratio {own['count_ratio']:.2f}: "
+              f"{'meets' if ok else 'below'}")
+    k, kz = mean.get(("hidden-gripper", "tscdl-point K")), mean.get(("hidden-gripper", "tscdl-point K+Z"))
+    if k and kz:
+        print(f"hidden gripper: K+Z F1 {kz['f1']:.2f} against K {k['f1']:.2f} ({kz['f1'] - k['f1']:+.2f})")
 
 
 def main(argv=None) -> int:
@@ -139,10 +139,11 @@ def main(argv=None) -> int:
     models = args.models.split(",") if args.models else sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
     overrides = parse_overrides(args.set)
     sim_s = rest_s = 0.0
+    rows: list[dict] = []
     print(f"pick-place, {args.demos} demos per seed, {args.seeds} seeds {seeds}; boundary F1 within +-{TOL} frames "
           f"(30 Hz), frame NMI, segment covering, predicted/true transitions")
     print(f"{'seed':>4} {'condition':<15s} {'method':<22s} {'F1':>5s} {'NMI':>5s} {'cov':>5s} {'pred/true':>10s} "
-          f"{'s':>7s}")
+          f"{'med':>5s} {'s':>7s}")
     for seed in seeds:
         conditions = {}
         for cond, hide in (("all", ()), ("hidden-gripper", ("gripper",))):
@@ -161,11 +162,7 @@ def main(argv=None) -> int:
             except Exception as exc:  # a method failing is a figure too
                 print(f"{seed:>4} {'all':<15s} {method:<22s} failed: {type(exc).__name__}: {exc}", flush=True)
                 continue
-            print(_row(seed, "all", method, _scores(demos, preds), time.perf_counter() - t0), flush=True)
-        if not args.no_peers:
-            # claspy (ClaSP) cannot be installed in this venv: its slot stays empty rather than silently absent
-            print(f"{seed:>4} {'all':<15s} {'claspy (slot)':<22s} not run: claspy is not installable in this venv",
-                  flush=True)
+            print(_row(seed, "all", method, _scores(demos, preds), time.perf_counter() - t0, rows), flush=True)
         path, hidden = conditions["hidden-gripper"]
         z = extract_features(hidden, FeatureSettings.from_dict(SIFT), path / ".tscdl-cache" / "features",
                              progress=False).attach(hidden)
@@ -173,8 +170,9 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             preds = _tscdl_point(z, modality, 0)
             print(_row(seed, "hidden-gripper", f"tscdl-point {modality}", _scores(z, preds),
-                       time.perf_counter() - t0), flush=True)
+                       time.perf_counter() - t0, rows), flush=True)
         rest_s += time.perf_counter() - t_rest
+    _pooled(rows)
     print(f"\ntime: simulation + rendering {sim_s:.1f} s (folders generated in this run only; cached ones cost "
           f"nothing), everything else {rest_s:.1f} s (writing folders, loading, features, models, peers)")
     return 0

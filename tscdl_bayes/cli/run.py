@@ -8,6 +8,7 @@ import warnings
 from pathlib import Path
 
 from tscdl_bayes.cli.common import add_run_options, load_task, models_help, parse_overrides, set_threads
+from tscdl_bayes.config import DEFAULT_MODEL
 from tscdl_bayes.errors import DomainWarning
 
 __all__ = ["add_parser", "main"]
@@ -32,8 +33,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description=_DESCRIPTION.format(models=models_help()), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
-    p.add_argument("--model", default="tscdl-point", metavar="NAME",
-                   help="a preset listed above, or a path to a .toml (default tscdl-point)")
+    p.add_argument("--model", default=DEFAULT_MODEL, metavar="NAME",
+                   help=f"a preset listed above, or a path to a .toml (default {DEFAULT_MODEL})")
     p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
                    help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")
