@@ -49,11 +49,11 @@ def frames_scaling(frames: list[int], exact_up_to: int, hsmm_up_to: int) -> None
     parts = _watch_demos(subjects=range(1, 11), sides=(0, 1), order=tuple(WATCH_EXERCISES), seconds=None,
                          rate_hz=10.0)
     x = np.concatenate([d.kinematics for d in parts])
-    from tscdl_bayes.changepoints.activity.context import context_width
+    from tscdl_bayes.changepoints.activity.segments import context_width
 
     # one context width for every T (the one the preset reads off the whole recording), so that the block edges
     # per frame do not change with T
-    width = context_width([(x - x.mean(0)) / x.std(0)], 0, 1.5)
+    width = context_width([(x - x.mean(0)) / x.std(0)])
     print(f"\nframes (one demo of smartwatch recordings, up to {len(x)} frames, context width {width} frames): "
           "change-point fit + 100 draws")
     print(f"  {'model':22s} {'T':>6s} {'fit s':>7s} {'draws s':>8s} {'ms/frame':>9s}")

@@ -135,13 +135,17 @@ def test_segments_recover_each_demos_activities_and_draws_are_reproducible():
     space = build_states(demos, "K")
     model = ContextSegments(random_state=0).fit(space)
     assert model.diagnostics_["context_width"] >= 4
+    scale = model.diagnostics_["context_scale"]
+    assert scale["rule"] == "frame evidence" and scale["range90"][0] <= scale["width"] <= scale["range90"][1]
     post = model.posterior(space, n_draws=20, seed=0)
     true = [d.label_boundaries() for d in demos]
-    pred = [post.change_points(i, 0) for i in range(len(demos))]
-    assert [len(p) for p in pred] == [2] * len(demos)
-    assert boundary_scores_many(true, pred, 3).f1 >= 0.8
+    assert [int((m[1:] != m[:-1]).sum()) for m in post.map_path] == [2] * len(demos)
+    # the width of the frames' evidence (8 here: the middle of the widths 3..24 whose MAPs agree, below 1.5 periods
+    # of the slowest activity) lets a few draws add a change: judge the draws on average
+    f1 = [boundary_scores_many(true, [post.change_points(i, s) for i in range(len(demos))], 3).f1 for s in range(20)]
+    assert np.mean(f1) >= 0.9
     for i in range(len(demos)):
-        assert post.p_transition[i].sum() == pytest.approx(2.0, abs=0.2)
+        assert post.p_transition[i].sum() == pytest.approx(2.0, abs=0.3)
     again = model.posterior(space, n_draws=20, seed=0)
     for a, b in zip(post.paths, again.paths):
         np.testing.assert_array_equal(a, b)
@@ -275,16 +279,25 @@ def test_demos_too_short_for_the_minimum_duration_are_flagged(model):
 
 
 def test_repeating_steps_shorter_than_the_minimum_point_to_the_minimum():
-    """The real-recording fixture's 10 s exercises (100 frames) against the preset's minimum of 3 context widths (108
-    frames): the warning names ``min_widths`` (not another model, as for short demos without repetition), and
-    following it recovers every change."""
+    """The real-recording fixture's 10 s exercises (100 frames): the width of the frames' evidence leaves room for
+    them and recovers every change; a set context of 1.5 periods (36 frames, the rule before 2026-12-24) against
+    the preset's minimum of 3 context widths (108 frames) warns, naming ``min_widths`` (not another model, as for
+    short demos without repetition), and following it recovers every change."""
     demos = load_demos(FIXTURE)
+    true = [d.label_boundaries() for d in demos]
+    auto = load_model("activity").build(random_state=0, progress=False, n_draws=20)
+    auto.fit(demos)
+    assert "warning" not in auto.result_.diagnostics["changepoints"]
+    assert auto.result_.diagnostics["changepoints"]["context_scale"]["width"] * 3 <= 100
+    pred = auto.result_.predicted_frames(0.5)
+    assert boundary_scores_many(true, [pred[d] for d in demos.ids], 3).f1 >= 0.95
     with pytest.warns(UserWarning, match=r"at least 108 frames .* lower changepoints.min_widths"):
-        seg = load_model("activity").build(random_state=0, progress=False, n_draws=20)
+        seg = load_model("activity").with_overrides({"changepoints.context": 36}).build(
+            random_state=0, progress=False, n_draws=20)
         seg.fit(demos)
-    fixed = load_model("activity").with_overrides({"changepoints.min_widths": 2.0}).build(
+    fixed = load_model("activity").with_overrides({"changepoints.min_widths": 2.0, "changepoints.context": 36}).build(
         random_state=0, progress=False, n_draws=20)
     fixed.fit(demos)
     assert "warning" not in fixed.result_.diagnostics["changepoints"]
     pred = fixed.result_.predicted_frames(0.5)
-    assert boundary_scores_many([d.label_boundaries() for d in demos], [pred[d] for d in demos.ids], 3).f1 >= 0.95
+    assert boundary_scores_many(true, [pred[d] for d in demos.ids], 3).f1 >= 0.95

@@ -25,7 +25,8 @@ import numpy as np
 from tscdl_bayes.result import SegmentationResult
 from tscdl_bayes.transitions.stage import over_segmentation_warning
 
-__all__ = ["inspect_result", "regime_table", "cluster_table", "fit_diagnostics", "run_warnings", "elbo_figure"]
+__all__ = ["inspect_result", "regime_table", "cluster_table", "fit_diagnostics", "run_warnings", "elbo_figure",
+           "describe_scale"]
 
 
 def _runs(path: np.ndarray) -> list[tuple[int, int, int]]:
@@ -99,6 +100,19 @@ def _traces(diag: dict) -> list[list[float]]:
     return [[float(v) for v in t] for t in traces]
 
 
+def describe_scale(summary: dict | None) -> str | None:
+    """One line on the chosen width for the printout and the report (None without a chosen scale)."""
+    if not summary or summary.get("rule") != "frame evidence":
+        return None
+    post = summary.get("posterior") or {}
+    p = post.get(summary["width"], post.get(str(summary["width"]), 0.0))
+    lo, hi = summary["range90"]
+    gap = summary.get("evidence_gap")
+    gap = "every width segments alike" if gap is None else f"{gap:.1f} nats over the next different segmentation"
+    return (f"context width {summary['width']} frames, chosen by the frames' evidence (posterior median; 90% "
+            f"{lo}-{hi} frames, {p:.2f} on this width, {gap}; correlation time {summary['tau']:.1f} frames)")
+
+
 def fit_diagnostics(result: SegmentationResult, idata=None) -> dict[str, Any]:
     """ELBO traces per restart, restart agreement, convergence, and (NUTS) the ArviZ R-hat / ESS table."""
     cp = result.diagnostics.get("changepoints", {}) or {}
@@ -114,6 +128,7 @@ def fit_diagnostics(result: SegmentationResult, idata=None) -> dict[str, Any]:
         "final_elbo": finals,
         "elbo_spread": (max(finals) - min(finals)) if len(finals) > 1 else None,
         "restart_ari": cp.get("restart_ari"),
+        "context_scale": cp.get("context_scale"),
         "nuts": None,
     }
     if out["inference"] == "nuts" and idata is not None:

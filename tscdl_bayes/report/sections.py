@@ -194,12 +194,14 @@ def section_regimes(data: dict) -> str:
 
 
 def section_diagnostics(data: dict, idata, tmp_dir: Path | None) -> str:
-    from tscdl_bayes.report.inspect import elbo_figure
+    from tscdl_bayes.report.inspect import describe_scale, elbo_figure
 
     diag = data["diagnostics"]
     parts = ["<h2 id='diagnostics'>Fit diagnostics</h2>",
              f"<p>Inference: {html.escape(str(diag.get('inference')))}; converged: {fmt(diag.get('converged'))}; "
              f"final ELBO per restart: {', '.join(fmt(v, 1) for v in diag.get('final_elbo') or []) or '–'}.</p>"]
+    if describe_scale(diag.get("context_scale")):
+        parts.append(f"<p>{html.escape(describe_scale(diag['context_scale']))}.</p>")
     fig = elbo_figure(diag)
     if fig is not None:
         parts.append(f"<img alt='ELBO traces' src='{png_uri(fig)}'>")

@@ -7,9 +7,11 @@ per state dimension, the moving mean, the moving log standard deviation and the 
 it moves). :func:`context_features` computes them over a centred window of ``width`` frames, truncated at the demo's
 ends and never crossing demos (Section IV-C's rule for windows).
 
-:func:`dominant_period` picks the width from the data: the lag of the first autocorrelation peak after the first
-zero crossing (the repetition period), pooled over demos and state dimensions, so the same preset serves recordings
-at any frame rate.
+The width is chosen from the data (:func:`tscdl_bayes.changepoints.activity.segments.context_width`): the posterior
+median width under the evidence of the frames themselves given each width's segmentation
+(:mod:`tscdl_bayes.inference.timescale`), with and without a repetition period, at any frame rate.
+:func:`dominant_period` (the lag of the first autocorrelation peak after the first zero crossing) only words the
+short-demo warning.
 
 :class:`ContextStatistics` is what the three activity models (``segments``, ``shared_steps``, ``hsmm``) share: the
 statistics standardised on whitened principal axes, the minimum duration and its short-demo warning, each change
@@ -26,7 +28,7 @@ from tscdl_bayes.errors import DomainWarning
 from tscdl_bayes.params import Bool, Float, Int, Optional
 from tscdl_bayes.states import StateSpace
 
-__all__ = ["ContextStatistics", "context_features", "dominant_period", "context_width", "correlation_time"]
+__all__ = ["ContextStatistics", "context_features", "dominant_period", "correlation_time"]
 
 _EPS = 1e-3
 
@@ -85,18 +87,6 @@ def dominant_period(states: list[np.ndarray], max_lag: int | None = None, min_pe
     return float(np.median(periods)) if periods and 2 * len(periods) >= n else None
 
 
-def context_width(states: list[np.ndarray], width: int = 0, periods: float = 2.0, fallback: int = 8,
-                  largest: int = 60) -> int:
-    """``width`` when it is positive, else ``periods`` repetition periods (:func:`dominant_period`), at least 3 and at
-    most ``largest`` frames (``fallback`` when the signals do not repeat)."""
-    if width > 0:
-        return int(width)
-    p = dominant_period(states)
-    if p is None:
-        return int(fallback)
-    return int(np.clip(round(periods * p), 3, largest))
-
-
 def correlation_time(states: list[np.ndarray], max_lag: int = 200) -> float:
     """The integrated autocorrelation time of the single frames, 1 + 2 sum_k rho_k summed up to the first lag
     where rho_k <= 0 (pooled over dimensions, median over demos; at least 1). A likelihood over T correlated frames
@@ -123,21 +113,31 @@ def correlation_time(states: list[np.ndarray], max_lag: int = 200) -> float:
 class ContextStatistics:
     """What the activity models share (a mixin): the context statistics of the states (standardised, on whitened
     principal axes), each change placed on its frame by the single frames, and a transition described by the
-    activity before and after it. Needs ``context``, ``context_periods``, ``variance`` on the model."""
+    activity before and after it. Needs ``context``, ``min_duration``, ``variance`` on the model."""
 
     #: the keywords every activity model takes (each class adds its own; ``params.specs_of`` merges them)
     param_specs = {
-        "context": Int(lo=0), "context_periods": Float(gt=0), "min_duration": Int(lo=0),
+        "context": Int(lo=0), "min_duration": Int(lo=0),
         "variance": Float(gt=0, le=1), "power": Float(ge=0), "frame_shrinkage": Float(gt=0),
         "frame_power": Float(ge=0), "progress": Optional(Bool()), "random_state": Optional(Int(lo=0)),
     }
+
+    def _choose_scale(self, space: StateSpace):
+        """The :class:`~tscdl_bayes.inference.timescale.ScaleChoice` of the automatic width: each model probes the
+        widths with the per-demo change-point model (:func:`~tscdl_bayes.changepoints.activity.segments.context_scale`)
+        at its own minimum duration."""
+        raise NotImplementedError(f"{type(self).__name__} does not choose its context width; set context > 0")
 
     def _statistics(self, space: StateSpace) -> list[np.ndarray]:
         raw = [context_features(x, self.width_) for x in space.states]
         return [((r - self.stat_mean_) / self.stat_scale_) @ self.axes_ for r in raw]
 
     def _fit_statistics(self, space: StateSpace) -> list[np.ndarray]:
-        self.width_ = context_width(space.states, self.context, self.context_periods)
+        if self.context > 0:
+            self.width_, self.scale_ = int(self.context), {"rule": "set", "width": int(self.context)}
+        else:  # chosen by the frames' evidence over widths (inference/timescale.py), probed with this model's minimum
+            choice = self._choose_scale(space)
+            self.width_, self.scale_ = choice.width, choice.summary()
         self.frame_power_ = (1.0 / correlation_time(space.states) if self.frame_power <= 0
                              else float(self.frame_power))
         raw = np.concatenate([context_features(x, self.width_) for x in space.states])
@@ -172,7 +172,7 @@ class ContextStatistics:
         if self.context > 0 or dominant_period(space.states) is not None:  # steps of a repeating motion
             fix = "if the steps are shorter, " + (f"lower changepoints.{knob} or " if knob else "") + \
                 "set changepoints.min_duration (frames)"
-        else:  # no repetition: the context width is the fallback; short steps without repetition are not activities
+        else:  # no repetition: short steps without repetition are not activities
             fix = ("for short steps without repetition pick --model slds or arhmm, or set changepoints.context and "
                    "changepoints.min_duration (frames)")
         msg = (f"{type(self).__name__}: a segment lasts at least {D} frames (context width {int(self.width_)}), so a "

@@ -4,9 +4,9 @@ The paper's regimes are local linear dynamics; on real recordings an activity re
 single steps cuts every repetition into phases. This model makes a regime a *sustained activity*:
 
 1. **Context statistics** (:mod:`~tscdl_bayes.changepoints.activity.context`): per state dimension, the moving
-   mean, log sd and log mean |step| over a centred window of ``width`` frames — by default ``context_periods``
-   repetition periods, read off the data's autocorrelation — standardised and reduced to their principal axes
-   (``variance`` kept).
+   mean, log sd and log mean |step| over a centred window of ``width`` frames — by default the posterior median
+   width under the evidence of the frames themselves given each width's segmentation
+   (:mod:`tscdl_bayes.inference.timescale`) — standardised and reduced to their principal axes (``variance`` kept).
 2. **Regimes** k = 1..K with Gaussian emissions y(t) ~ N(mu_k, Lambda_k^-1) (full covariance), Normal-Wishart priors.
 3. **A semi-Markov chain** with a minimum duration (``min_duration``, default twice the context width: a window that
    straddles two activities mixes them for one width, and must not become a regime of its own) and a geometric
@@ -48,6 +48,7 @@ from scipy.special import digamma
 
 from tscdl_bayes.changepoints.activity.context import ContextStatistics
 from tscdl_bayes.changepoints.activity.hsmm_gibbs import gibbs_globals
+from tscdl_bayes.changepoints.activity.segments import context_scale
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.inference.conjugate import (
     NormalWishart, beta_kl, dirichlet_kl, nw_expected_loglik, nw_kl, nw_posterior, nw_sample,
@@ -79,8 +80,8 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
 
     Parameters
     ----------
-    context : width of the context window in frames (0: ``context_periods`` repetition periods of the data)
-    context_periods : the automatic width in repetition periods
+    context : width of the context window in frames (0: the posterior median width under the frames' evidence,
+        :mod:`~tscdl_bayes.inference.timescale`; the choice and its posterior in ``diagnostics_["context_scale"]``)
     min_duration : shortest regime in frames (0: twice the context width)
     variance : fraction of the statistics' variance kept on principal axes
     min_regimes, max_regimes : the range of K searched by the evidence bound
@@ -105,6 +106,10 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
     #: within-regime sds)
     _MEAN_PRECISION = 0.01
 
+    def _choose_scale(self, space: StateSpace):
+        # probed at this model's own minimum: twice the context width (min_duration = 0)
+        return context_scale(space.states, variance=self.variance, min_duration=int(self.min_duration), min_widths=2.0)
+
     param_specs = {
         "min_regimes": Int(lo=2), "max_regimes": Int(lo=2, hi=50), "prior_scale": Float(gt=0),
         "prior_dof": Float(gt=0), "stay_a": Float(gt=0), "stay_b": Float(gt=0), "exit_conc": Float(gt=0),
@@ -116,7 +121,6 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         self,
         *,
         context: int = 0,
-        context_periods: float = 1.0,
         min_duration: int = 0,
         variance: float = 0.99,
         min_regimes: int = 2,
@@ -140,7 +144,6 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
         random_state: int | None = 0,
     ):
         self.context = context
-        self.context_periods = context_periods
         self.min_duration = min_duration
         self.variance = variance
         self.min_regimes = min_regimes
@@ -252,6 +255,7 @@ class ActivityHSMM(ContextStatistics, ChangepointModel):
             "inference": "vb",
             "sampler": self.sampler,
             "context_width": int(self.width_),
+            "context_scale": self.scale_,
             "min_duration": int(self.duration_),
             "power": float(self.power_),
             "frame_power": float(self.frame_power_),

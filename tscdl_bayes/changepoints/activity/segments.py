@@ -40,10 +40,11 @@ import numpy as np
 from tscdl_bayes.changepoints.activity.context import ContextStatistics
 from tscdl_bayes.changepoints.base import ChangepointModel, RegimePosterior
 from tscdl_bayes.inference.partition import SegmentScore, partition_posterior, partition_sample
+from tscdl_bayes.inference.timescale import choose_width
 from tscdl_bayes.params import Float, Int
 from tscdl_bayes.states import StateSpace
 
-__all__ = ["ContextSegments"]
+__all__ = ["ContextSegments", "scale_probe", "context_scale", "context_width"]
 
 
 _SHAPES = (1.0, 2.0, 4.0, 8.0)  # the grid of length shapes when ``duration_shape`` = 0
@@ -56,12 +57,46 @@ def _path_of(ends: np.ndarray, T: int) -> np.ndarray:
     return np.cumsum(step)
 
 
+def scale_probe(states: list[np.ndarray], variance: float = 0.99, min_widths: float = 3.0, min_duration: int = 0):
+    """segment(w) for :func:`tscdl_bayes.inference.timescale.choose_width`: each demo's MAP change frames of this
+    model at context width w (free counts, geometric lengths), on the frames ``states``."""
+    import warnings
+
+    d = int(np.shape(states[0])[1])
+    space = StateSpace(states=[np.asarray(x, dtype=float) for x in states], ids=[f"d{i}" for i in range(len(states))],
+                       modality="K", n_kin=d, n_vis=0, columns=[f"x{j}" for j in range(d)],
+                       mean=np.zeros(d), scale=np.ones(d))
+
+    def segment(w: int) -> list[np.ndarray]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a wide probe's short-demo warning is the evidence's to weigh
+            model = ContextSegments(context=int(w), variance=variance, min_widths=min_widths,
+                                    min_duration=min_duration, duration_shape=1.0, random_state=0)
+            return model.fit(space).map_ends_
+    return segment
+
+
+def context_width(states: list[np.ndarray], width: int = 0, segment=None) -> int:
+    """``width`` when it is positive, else the posterior median width under the frames' evidence over a geometric
+    grid (:func:`tscdl_bayes.inference.timescale.choose_width`; ``segment(w)``: each demo's change frames found
+    with width w, default the activity model's MAP, :func:`scale_probe`)."""
+    if width > 0:
+        return int(width)
+    return context_scale(states, segment).width
+
+
+def context_scale(states: list[np.ndarray], segment=None, **probe):
+    """The :class:`~tscdl_bayes.inference.timescale.ScaleChoice` of the frames ``states`` (``context_width``);
+    ``probe``: keywords of the default segmenter."""
+    return choose_width(states, segment if segment is not None else scale_probe(states, **probe))
+
+
 class ContextSegments(ContextStatistics, ChangepointModel):
     """Exact product-partition change points per demo over context statistics (module docstring).
 
     Parameters
     ----------
-    context, context_periods, variance, power : as :class:`~tscdl_bayes.changepoints.activity.hsmm.ActivityHSMM`
+    context, variance, power : as :class:`~tscdl_bayes.changepoints.activity.hsmm.ActivityHSMM`
     min_duration : shortest segment in frames (0: ``min_widths`` context widths)
     min_widths : the default minimum duration, in context widths
     n_rates : size of the grid of mean segment lengths (geometric, from 2 min_duration to the longest demo)
@@ -83,6 +118,10 @@ class ContextSegments(ContextStatistics, ChangepointModel):
 
     name = "segments"
 
+    def _choose_scale(self, space: StateSpace):
+        return context_scale(space.states, variance=self.variance, min_duration=int(self.min_duration),
+                             min_widths=float(self.min_widths))
+
     param_specs = {  # beside ContextStatistics' shared ones
         "min_widths": Float(gt=0), "n_rates": Int(lo=1), "block": Int(lo=0), "between_floor": Float(gt=0),
         "prune": Float(ge=0, lt=1), "duration_shape": Float(ge=0), "drift": Float(ge=0),
@@ -92,7 +131,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         self,
         *,
         context: int = 0,
-        context_periods: float = 1.5,
         min_duration: int = 0,
         variance: float = 0.99,
         power: float = 0.0,
@@ -109,7 +147,6 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         random_state: int | None = 0,
     ):
         self.context = context
-        self.context_periods = context_periods
         self.min_duration = min_duration
         self.variance = variance
         self.power = power
@@ -234,6 +271,8 @@ class ContextSegments(ContextStatistics, ChangepointModel):
             kept.append((seg, Db, post, (qb, rb)))
         self.rate_weights_ = np.exp(log_z - log_z.max())
         self.rate_weights_ /= self.rate_weights_.sum()
+        best = int(np.argmax(self.rate_weights_))  # each demo's MAP change frames at the likeliest length law
+        self.map_ends_ = [self._blocks(len(y))[post.map_ends[best] + 1] - 1 for y, (_, _, post, _) in zip(Yw, kept)]
         return kept, short
 
     def _fit_diagnostics(self, start: float, short: str | None) -> dict:
@@ -241,6 +280,7 @@ class ContextSegments(ContextStatistics, ChangepointModel):
         out = {
             "inference": "exact",
             "context_width": int(self.width_),
+            "context_scale": self.scale_,
             "min_duration": int(self.duration_),
             "power": float(self.power_),
             "frame_power": float(self.frame_power_),

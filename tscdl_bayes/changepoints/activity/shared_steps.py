@@ -67,7 +67,6 @@ class SharedSteps(ContextSegments):
         self,
         *,
         context: int = 0,
-        context_periods: float = 1.5,
         min_duration: int = 0,
         variance: float = 0.99,
         power: float = 0.0,
@@ -86,8 +85,7 @@ class SharedSteps(ContextSegments):
         random_state: int | None = 0,
     ):
         super().__init__(
-            context=context, context_periods=context_periods, min_duration=min_duration, variance=variance,
-            power=power, min_widths=min_widths, n_rates=n_rates, block=block, between_floor=between_floor,
+            context=context, min_duration=min_duration, variance=variance, power=power, min_widths=min_widths, n_rates=n_rates, block=block, between_floor=between_floor,
             prune=prune, duration_shape=duration_shape, drift=drift, frame_shrinkage=frame_shrinkage,
             frame_power=frame_power, progress=progress, random_state=random_state,
         )
