@@ -5,7 +5,8 @@ For each report seed (``tscdl_bayes.data.manipulation.task.REPORT_SEEDS``; setti
 condition (``hide=("gripper",)``) -- with 160x120 video, and cached under ``benchmarks/.cache/manipulation/``
 (ignored by git; delete it to regenerate). Then, on the full kinematics:
 
-- every preset in ``models/`` (not told the number of transitions);
+- the default (``auto``: :mod:`tscdl_bayes.choice`) and every preset in ``models/`` (not told the number of
+  transitions);
 - ruptures ``Pelt(model="rbf")``, penalty ``d log n`` (not tuned on labels), one fit per demo;
 - ruptures ``KernelCPD(kernel="rbf")`` **told each demo's true number of transitions** (an upper reference);
 - hmmlearn ``GaussianHMM`` (diagonal), fitted on all demos, told the number of distinct phases;
@@ -96,7 +97,7 @@ def _row(seed, condition, method, s, seconds, rows: list) -> str:
 
 def _pooled(rows: list) -> None:
     """Means over seeds per condition and method, and the default preset against KernelCPD told the count."""
-    from tscdl_bayes.config import DEFAULT_MODEL
+    from tscdl_bayes.choice import AUTO as DEFAULT_MODEL
 
     print(f"\nmeans over seeds{'':24s} {'F1':>5s} {'NMI':>5s} {'cov':>5s} {'med':>5s} {'s':>7s}")
     keys = list(dict.fromkeys((r["condition"], r["method"]) for r in rows))
@@ -136,7 +137,7 @@ def main(argv=None) -> int:
 
     _limits = set_threads(args.threads)  # noqa: F841
     seeds = list(REPORT_SEEDS if args.seeds == "report" else TUNING_SEEDS)[: args.n_seeds]
-    models = args.models.split(",") if args.models else sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+    models = args.models.split(",") if args.models else ["auto"] + sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
     overrides = parse_overrides(args.set)
     sim_s = rest_s = 0.0
     rows: list[dict] = []

@@ -5,7 +5,8 @@ Tasks (``benchmarks/_real_data.py``): smartwatch inertial recordings of shoulder
 (12 channels; one step per speaker). Each task is written as a demo folder, loaded back, and every method runs on
 that folder's kinematics:
 
-- the package's presets (``--models``; not told the number of transitions);
+- the default (``auto``, :mod:`tscdl_bayes.choice`) and the package's presets (``--models``; not told the number of
+  transitions);
 - ruptures ``Pelt(model="rbf")`` with a BIC-like penalty ``pen = d log n`` (d channels, n frames; not tuned on
   labels), one fit per demo;
 - ruptures ``KernelCPD(kernel="rbf")`` **told the true number of transitions** of each demo: an upper reference;
@@ -43,6 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _real_data import TASKS, build_task  # noqa: E402
 
 from tscdl_bayes import metrics  # noqa: E402
+from tscdl_bayes.choice import AUTO, fit_default  # noqa: E402
 from tscdl_bayes.config import load_model  # noqa: E402
 from tscdl_bayes.data.folder import write_demo_folder  # noqa: E402
 from tscdl_bayes.data.load import load_demos  # noqa: E402
@@ -114,11 +116,16 @@ PEERS = {"pelt-rbf": pelt, "kernelcpd-told-count": kernel_told, "gaussian-hmm": 
 
 
 def run_preset(name, demos, seed=0, overrides=None):
-    preset = load_model(name)
-    if overrides:
-        preset = preset.with_overrides(overrides)
-    seg = preset.build(random_state=seed, progress=False)
-    seg.fit(demos)
+    """A preset's (or, for ``auto``, the default's: :func:`tscdl_bayes.choice.fit_default`) predicted transitions
+    per demo, and their intervals when it has them."""
+    if name == AUTO:
+        seg = fit_default(demos, random_state=seed, overrides=overrides, progress=False)
+    else:
+        preset = load_model(name)
+        if overrides:
+            preset = preset.with_overrides(overrides)
+        seg = preset.build(random_state=seed, progress=False)
+        seg.fit(demos)
     result = seg.result_
     frames = result.predicted_frames(0.5)
     rows = [sorted(result.transitions_for(d, 0.5), key=lambda t: t.frame) for d in demos.ids]
@@ -158,7 +165,7 @@ def score(demos, preds, tol, intervals=None):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--split", choices=("report", "tune", "all"), default="report")
-    ap.add_argument("--models", default="activity,activity-hsmm,bayes-dpgmm,tscdl-point,arhmm")
+    ap.add_argument("--models", default="auto,activity,activity-steps,activity-hsmm,bayes-dpgmm,tscdl-point,arhmm")
     ap.add_argument("--tasks", default=None, help="comma-separated task names (default: all of the split)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--seed", type=int, default=0)

@@ -32,11 +32,11 @@ LAYERS = [
     {"transitions"},
     {"segmenter", "report"},
     {"config"},
-    {"compare"},
+    {"compare", "choice"},
     {"cli"},
 ]
 #: imports the layers allow but the design does not: report/ only reads results and writes files
-FORBIDDEN = {"report": {"config", "segmenter", "compare", "cli", "changepoints"}}
+FORBIDDEN = {"report": {"config", "segmenter", "compare", "choice", "cli", "changepoints"}}
 
 
 def _modules(root: Path = PACKAGE) -> dict[str, Path]:

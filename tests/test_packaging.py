@@ -61,7 +61,7 @@ def test_wheel_ships_the_presets_and_runs_outside_the_repo(tmp_path):
     where = subprocess.run([py, "-c", "import tscdl_bayes.config as c; print(c.__file__); print(c.models_dir())"],
                            cwd=work, env=env, check=True, capture_output=True, text=True).stdout.split()
     assert all(Path(p).is_relative_to(venv_site) for p in where), where  # the wheel's copy, not the checkout
-    done = subprocess.run([venv / "bin" / "tscdl", "run", "--out", "out", "--synthetic-demos", "3"], cwd=work, env=env,
+    done = subprocess.run([venv / "bin" / "tscdl", "run", "--model", "tscdl-point", "--out", "out", "--synthetic-demos", "3"], cwd=work, env=env,
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads((work / "out" / "summary.json").read_text())

@@ -9,6 +9,7 @@ Public API (imported lazily so that ``import tscdl_bayes`` and the CLI start fas
     SegmentationResult                       the one result type every segmenter returns
     TSCDL, BayesianTSC, ARHMMTSC, SLDSTSC    the segmenters (point estimate, Pyro DP mixture, Pyro AR-HMM and SLDS)
     load_model                               a preset from models/*.toml, by name or path
+    fit_default                              the default model (tscdl run without --model), chosen from the data
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ _LAZY = {
     "SLDSTSC": "tscdl_bayes.segmenter",
     "Segmenter": "tscdl_bayes.segmenter",
     "load_model": "tscdl_bayes.config",
+    "fit_default": "tscdl_bayes.choice",
     "InputError": "tscdl_bayes.errors",
 }
 

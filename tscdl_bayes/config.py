@@ -38,10 +38,7 @@ from tscdl_bayes.errors import InputError, OptionError
 from tscdl_bayes.params import Choice, check_value, specs_of
 
 __all__ = ["ModelPreset", "load_model", "available_models", "preset_summaries", "models_dir", "spec_for",
-           "CHANGEPOINT_MODELS", "CLUSTERERS", "SECTION_SPECS", "DEFAULT_MODEL"]
-
-#: the preset ``tscdl run`` uses without ``--model``
-DEFAULT_MODEL = "tscdl-point"
+           "CHANGEPOINT_MODELS", "CLUSTERERS", "SECTION_SPECS"]
 
 #: keys of the Segmenter by section
 SEGMENTER_SECTIONS = {

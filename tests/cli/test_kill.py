@@ -21,7 +21,8 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 
 
 def _command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "tscdl_bayes.cli", "run", "--out", str(out), "--synthetic-demos", "3", *extra]
+    return [sys.executable, "-m", "tscdl_bayes.cli", "run", "--model", "tscdl-point", "--out", str(out),
+            "--synthetic-demos", "3", *extra]
 
 
 def _env() -> dict[str, str]:

@@ -18,6 +18,10 @@ TOL = 3
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+#: the point estimate, pinned: these tests are about the command, not the default's choice of model
+POINT = ["--model", "tscdl-point"]
+
+
 def _truth(path) -> dict[str, np.ndarray]:
     """truth.csv (1-based) -> 1-based frames per demo."""
     t = pd.read_csv(path)
@@ -42,14 +46,14 @@ def _one_error_line(capsys, command: str) -> str:
 @pytest.fixture(scope="module")
 def run_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "out"
-    assert main(["run", "--out", str(out)]) == 0
+    assert main(["run", *POINT, "--out", str(out)]) == 0
     return out
 
 
 @pytest.fixture(scope="module")
 def jk_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("jk") / "out"
-    assert main(["run", "--out", str(out), "--jackknife", "--no-progress"]) == 0
+    assert main(["run", *POINT, "--out", str(out), "--jackknife", "--no-progress"]) == 0
     return out
 
 
@@ -130,7 +134,7 @@ def test_run_png_result_and_fit(run_out):
 
 def test_run_is_reproducible(run_out, tmp_path):
     out = tmp_path / "again"
-    assert main(["run", "--out", str(out), "--seed", "0"]) == 0
+    assert main(["run", *POINT, "--out", str(out), "--seed", "0"]) == 0
     for name in ("transitions.csv", "clusters.csv", "frames.csv"):
         assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
 
@@ -139,11 +143,11 @@ def test_run_into_an_existing_folder(run_out, tmp_path, capsys):
     out = tmp_path / "existing"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6"]) == 2
+    assert main(["run", *POINT, "--out", str(out), "--set", "pruning.rho=0.6"]) == 2
     line = _one_error_line(capsys, "run")
     assert "is not empty" in line and "--force" in line
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert main(["run", "--out", str(out), "--set", "pruning.rho=0.6", "--force"]) == 0
+    assert main(["run", *POINT, "--out", str(out), "--set", "pruning.rho=0.6", "--force"]) == 0
     assert not (out / "keep.txt").exists()  # replaced whole, never mixed
     assert json.loads((out / "summary.json").read_text())["settings"]["rho"] == 0.6
 
@@ -154,10 +158,10 @@ def test_another_run_is_refused_and_replaced_whole_with_force(run_out, tmp_path,
     out = tmp_path / "bayes"
     shutil.copytree(run_out, out)
     (out / "posterior.nc").write_bytes(b"from a Bayesian run")  # what a bayes-dpgmm run leaves
-    assert main(["run", "--out", str(out)]) == 2
+    assert main(["run", *POINT, "--out", str(out)]) == 2
     assert "holds another run" in _one_error_line(capsys, "run")
     assert (out / "posterior.nc").exists()
-    assert main(["run", "--out", str(out), "--force"]) == 0
+    assert main(["run", *POINT, "--out", str(out), "--force"]) == 0
     assert not (out / "posterior.nc").exists()
     listed = set(json.loads((out / "summary.json").read_text())["files"])
     assert {p.name for p in out.iterdir()} == listed | {"synthetic"}
@@ -188,13 +192,13 @@ def test_a_failure_while_writing_leaves_the_old_folder(run_out, tmp_path, monkey
         raise KeyboardInterrupt
 
     monkeypatch.setattr(outputs, "plot_segmentation", broken)  # after the tables, before summary.json
-    assert main(["run", "--out", str(out), "--force", "--set", "pruning.rho=0.6"]) == 130
+    assert main(["run", *POINT, "--out", str(out), "--force", "--set", "pruning.rho=0.6"]) == 130
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
     assert [p.name for p in tmp_path.iterdir()] == ["old"]
 
 
 def test_run_prints_a_report(tmp_path, capsys):
-    assert main(["run", "--out", str(tmp_path / "o"), "--synthetic-demos", "3"]) == 0
+    assert main(["run", *POINT, "--out", str(tmp_path / "o"), "--synthetic-demos", "3"]) == 0
     text = capsys.readouterr().out
     assert "tscdl-point: 3 demos" in text and "boundary F1" in text and "wrote" in text
 
@@ -230,7 +234,7 @@ def test_run_jackknife_again_reuses_the_checkpoints(jk_out, monkeypatch):
 
     before = (jk_out / "jackknife.csv").read_bytes()
     monkeypatch.setattr(segmenter.Segmenter, "_fit_core", counting)
-    assert main(["run", "--out", str(jk_out), "--jackknife", "--no-progress", "--force"]) == 0
+    assert main(["run", *POINT, "--out", str(jk_out), "--jackknife", "--no-progress", "--force"]) == 0
     assert calls == [6]  # the main fit; every leave-one-out run came from OUT/checkpoints
     assert (jk_out / "jackknife.csv").read_bytes() == before
 
@@ -239,7 +243,7 @@ def test_run_jackknife_again_reuses_the_checkpoints(jk_out, monkeypatch):
 @pytest.fixture(scope="module")
 def data_run(synth_data, tmp_path_factory):
     out = tmp_path_factory.mktemp("datarun") / "out"
-    assert main(["run", str(synth_data / "train"), "--out", str(out)]) == 0
+    assert main(["run", *POINT, str(synth_data / "train"), "--out", str(out)]) == 0
     return out
 
 
@@ -284,7 +288,7 @@ def test_segment_refuses_to_write_into_the_fit(data_run, synth_data, capsys):
 
 
 def test_run_refuses_an_out_holding_the_data(synth_data, capsys):
-    assert main(["run", str(synth_data / "new"), "--out", str(synth_data), "--force"]) == 2
+    assert main(["run", *POINT, str(synth_data / "new"), "--out", str(synth_data), "--force"]) == 2
     assert "holds the data folder" in _one_error_line(capsys, "run")
     assert (synth_data / "new" / "kinematics").is_dir()
 
@@ -312,7 +316,7 @@ def test_segment_without_a_fit(synth_data, tmp_path, capsys):
 )
 def test_run_bad_input(args, needle, tmp_path, capsys):
     out = tmp_path / "out"
-    argv = ["run", *[a.replace("{tmp}", str(tmp_path)) for a in args], "--out", str(out)]
+    argv = ["run", *POINT, *[a.replace("{tmp}", str(tmp_path)) for a in args], "--out", str(out)]
     assert main(argv) == 2
     assert needle in _one_error_line(capsys, "run")
     assert not out.exists()
@@ -321,21 +325,21 @@ def test_run_bad_input(args, needle, tmp_path, capsys):
 def test_run_out_is_a_file(tmp_path, capsys):
     out = tmp_path / "file.txt"
     out.write_text("precious")
-    assert main(["run", "--out", str(out)]) == 2
+    assert main(["run", *POINT, "--out", str(out)]) == 2
     assert "not a folder" in _one_error_line(capsys, "run")
     assert out.read_text() == "precious"
 
 
 def test_run_out_is_the_data_folder(synth_data, capsys):
     before = sorted(p.name for p in (synth_data / "new").iterdir())
-    assert main(["run", str(synth_data / "new"), "--out", str(synth_data / "new")]) == 2
+    assert main(["run", *POINT, str(synth_data / "new"), "--out", str(synth_data / "new")]) == 2
     assert "data folder" in _one_error_line(capsys, "run")
     assert sorted(p.name for p in (synth_data / "new").iterdir()) == before
 
 
 def test_run_usage_error(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["run", "--out", str(tmp_path / "o"), "--modality", "XY"])
+        main(["run", *POINT, "--out", str(tmp_path / "o"), "--modality", "XY"])
     assert exc.value.code == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
@@ -344,7 +348,7 @@ def test_run_usage_error(tmp_path, capsys):
 # -- help --------------------------------------------------------------------------------------------------------------
 def test_run_help(capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["run", "--help"])
+        main(["run", *POINT, "--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
     for needle in ("--model", "--out", "--jackknife", "--seed", "--set", "--modality", "--synthetic", "tscdl-point",
@@ -373,7 +377,7 @@ def test_activity_on_the_short_synthetic_demos_warns_once(tmp_path, capsys):
     """Out of the activity models' domain (45-frame demos without repetition): one warning line, in the printout
     and in summary.json, naming the minimum segment and the models to pick instead; the run still completes."""
     out = tmp_path / "out"
-    assert main(["run", "--model", "activity", "--out", str(out), "--no-progress"]) == 0
+    assert main(["run", *POINT, "--model", "activity", "--out", str(out), "--no-progress"]) == 0
     io = capsys.readouterr()
     text = io.out + io.err
     assert text.count("a segment lasts at least") == 1

@@ -38,7 +38,7 @@ def test_synth_video_then_features_then_run_z_and_kz(tmp_path, capsys):
     assert np.load(data / "features" / "demo01.npy").shape[1] == 8
     for modality in ("Z", "K+Z"):
         out_dir = tmp_path / f"out-{modality}"
-        assert main(["run", str(data), "--modality", modality, "--out", str(out_dir)]) == 0
+        assert main(["run", str(data), "--model", "tscdl-point", "--modality", modality, "--out", str(out_dir)]) == 0
         printed = capsys.readouterr().out
         assert "RANDOM network" in printed
         summary = json.loads((out_dir / "summary.json").read_text())
@@ -52,7 +52,7 @@ def test_run_computes_features_from_video_with_the_preset_settings(tmp_path, cap
     data = tmp_path / "s"
     synthesize(4, video=True, image_size=32, seed=1).write(data)
     sets = ["--set", "features.extractor=sift", "--set", "features.layer=dense", "--set", "features.dims=5"]
-    assert main(["run", str(data), "--modality", "K+Z", "--out", str(tmp_path / "o"), *sets]) == 0
+    assert main(["run", str(data), "--model", "tscdl-point", "--modality", "K+Z", "--out", str(tmp_path / "o"), *sets]) == 0
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["data"]["features"]["describe"] == "sift dense, raw, pca-5"
     assert not (data / "features").exists()  # the preset's features live in the cache, keyed by their settings

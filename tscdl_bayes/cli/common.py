@@ -31,7 +31,11 @@ def models_help(title: str = "Models (presets in models/, or a path to your own 
     listed without any change here)."""
     from tscdl_bayes.config import preset_summaries
 
-    presets = preset_summaries()
+    from tscdl_bayes.choice import AUTO, CANDIDATES
+
+    first, fallback = CANDIDATES
+    presets = {AUTO: f"the default: {first}, or {fallback} where steps are too short for its context (summary.json "
+                     "says which and why)", **preset_summaries()}
     width = max((len(n) for n in presets), default=0)
     lines = [f"  {name:<{width}}  {text}" for name, text in presets.items()] or ["  (no presets found)"]
     return "\n".join([title, *lines])

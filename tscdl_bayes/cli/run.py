@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 
 from tscdl_bayes.cli.common import add_run_options, load_task, models_help, parse_overrides, set_threads
-from tscdl_bayes.config import DEFAULT_MODEL
+from tscdl_bayes.choice import AUTO, CANDIDATES, candidate_presets, fit_chosen
 from tscdl_bayes.errors import DomainWarning
 
 __all__ = ["add_parser", "main"]
@@ -33,8 +33,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description=_DESCRIPTION.format(models=models_help()), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", metavar="DATA", nargs="?", type=Path, default=None,
                    help="demo folder or JIGSAWS task folder (default: the built-in synthetic task)")
-    p.add_argument("--model", default=DEFAULT_MODEL, metavar="NAME",
-                   help=f"a preset listed above, or a path to a .toml (default {DEFAULT_MODEL})")
+    p.add_argument("--model", default=AUTO, metavar="NAME",
+                   help=f"a preset listed above, or a path to a .toml (default {AUTO}: {' or '.join(CANDIDATES)}, "
+                        "chosen from the data)")
     p.add_argument("--modality", choices=("K", "Z", "K+Z"), default=None,
                    help="state: kinematics K, visual features Z, or both (default: the preset's, K)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output folder")
@@ -58,7 +59,6 @@ def main(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     _limits = set_threads(args.threads)  # noqa: F841 (kept alive for the run)
     out = OutputFolder(args.out, force=args.force, protect={"the data folder": args.data})
-    preset = load_model(args.model)
     overrides = parse_overrides(args.overrides)
     if args.modality:
         overrides["states.modality"] = args.modality
@@ -66,25 +66,43 @@ def main(args: argparse.Namespace) -> int:
         if args.draws < 1:
             raise InputError("--draws", f"must be at least 1, got {args.draws}")
         overrides["posterior.n_draws"] = args.draws
-    if overrides:
-        preset = preset.with_overrides(overrides)
-    window = int(preset.changepoint_params.get("window", 3))
+
+    if args.model == AUTO:  # every candidate's settings checked before any work
+        candidates = candidate_presets(overrides)
+        presets = list(candidates.values())
+    else:
+        preset = load_model(args.model)
+        presets = [preset.with_overrides(overrides) if overrides else preset]
+    window = max(int(p.changepoint_params.get("window", 3)) for p in presets)
     demos, truth, data_info, task = load_task(args, window)
-    segmenter = preset.build(random_state=args.seed, jackknife=args.jackknife, progress=args.progress)
-    if "Z" in segmenter.modality and args.data is not None:  # z(t) from the videos, with the preset's [features]
+    modality = presets[0].build(random_state=args.seed).modality
+    if "Z" in modality and args.data is not None:  # z(t) from the videos, with the preset's [features]
         from tscdl_bayes.features.pipeline import features_for_run
 
         forced = any(k.startswith("features.") for k in overrides)
-        demos, data_info["features"] = features_for_run(demos, preset.features, args.data, forced=forced,
+        demos, data_info["features"] = features_for_run(demos, presets[0].features, args.data, forced=forced,
                                                         progress=args.progress)
-    demos.require(segmenter.modality)
+    demos.require(modality)
     from tscdl_bayes.parallel import parallel_backend
+
+    def build(preset, jackknife):
+        return preset.build(random_state=args.seed, jackknife=jackknife, progress=args.progress)
+
+    def fit(segmenter):
+        segmenter.fit(demos, checkpoint_dir=out.checkpoints if segmenter.jackknife else None)
 
     # the jackknife's folds run serial, as --jobs N processes or on --dask; a DomainWarning is in the printout below
     with parallel_backend(args.jobs, args.dask), warnings.catch_warnings():
         warnings.simplefilter("ignore", DomainWarning)
-        segmenter.fit(demos, checkpoint_dir=out.checkpoints if args.jackknife else None)
+        if args.model == AUTO:
+            segmenter, preset, choice = fit_chosen(candidates.__getitem__, build, fit, jackknife=args.jackknife)
+        else:
+            preset, choice = presets[0], None
+            segmenter = build(preset, args.jackknife)
+            fit(segmenter)
     result = segmenter.result_
+    if choice:
+        result.diagnostics["model_choice"] = choice
     feat = data_info.get("features") or {}
     if feat.get("weights"):
         result.settings["visual_features"] = f"{feat.get('describe', '')}; weights {feat['weights']}"

@@ -26,7 +26,7 @@ from tscdl_bayes.result import SegmentationResult
 from tscdl_bayes.transitions.stage import over_segmentation_warning
 
 __all__ = ["inspect_result", "regime_table", "cluster_table", "fit_diagnostics", "run_warnings", "elbo_figure",
-           "describe_scale"]
+           "describe_scale", "describe_choice"]
 
 
 def _runs(path: np.ndarray) -> list[tuple[int, int, int]]:
@@ -111,6 +111,13 @@ def describe_scale(summary: dict | None) -> str | None:
     gap = "every width segments alike" if gap is None else f"{gap:.1f} nats over the next different segmentation"
     return (f"context width {summary['width']} frames, chosen by the frames' evidence (posterior median; 90% "
             f"{lo}-{hi} frames, {p:.2f} on this width, {gap}; correlation time {summary['tau']:.1f} frames)")
+
+
+def describe_choice(choice: dict | None) -> str | None:
+    """One line on the default's choice of model (``tscdl_bayes.choice``); None when ``--model`` named the preset."""
+    if not choice:
+        return None
+    return f"model {choice['chosen']}, chosen by default: {choice['reason']}"
 
 
 def fit_diagnostics(result: SegmentationResult, idata=None) -> dict[str, Any]:

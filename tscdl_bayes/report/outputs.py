@@ -30,7 +30,7 @@ from tscdl_bayes import __version__
 from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.fileio import OutputFolder, atomic_file
 from tscdl_bayes.report.evaluate import evaluate
-from tscdl_bayes.report.inspect import describe_scale
+from tscdl_bayes.report.inspect import describe_choice, describe_scale
 from tscdl_bayes.report.plots import plot_segmentation
 from tscdl_bayes.result import SegmentationResult, _clean
 from tscdl_bayes.transitions.stage import over_segmentation_warning
@@ -191,6 +191,8 @@ def describe_run(summary: dict[str, Any], out: Path) -> str:
         lines.append("  warning: the change-point fit did not converge (see summary.json diagnostics)")
     if cp.get("warning"):
         lines.append(f"  warning: {cp['warning']}")
+    if describe_choice((summary.get("diagnostics") or {}).get("model_choice")):
+        lines.append("  " + describe_choice(summary["diagnostics"]["model_choice"]))
     if describe_scale(cp.get("context_scale")):
         lines.append("  " + describe_scale(cp.get("context_scale")))
     counts = summary.get("transition_counts") or {}

@@ -95,6 +95,10 @@ def section_overview(data: dict, result: SegmentationResult) -> str:
         f"{data['seed']}; {len(result.transitions)} transitions in {len(result.surviving_clusters())} of "
         f"{len(result.clusters)} transition-state clusters surviving pruning; run time "
         f"{fmt(data.get('run_time_s') or result.timings.get('total'), 1)} s; converged: {fmt(conv)}.</p>")
+    from tscdl_bayes.report.inspect import describe_choice
+
+    if describe_choice(result.diagnostics.get("model_choice")):
+        parts.append(f"<p>{html.escape(describe_choice(result.diagnostics['model_choice']))}.</p>")
     metrics = data.get("metrics") or {}
     if metrics:
         keys = [k for k in ("boundary_precision", "boundary_recall", "boundary_f1", "frame_nmi", "frame_ari",
