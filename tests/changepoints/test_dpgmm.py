@@ -286,7 +286,7 @@ def test_bad_parameters_are_input_errors(space):
     from tscdl_bayes.errors import InputError
 
     for kw in (dict(guide="laplace"), dict(init="random"), dict(covariance="banded"), dict(tempering=2.0),
-               dict(noise="pooled")):
+               dict(noise="tied"), dict(noise_floor=-0.1)):
         with pytest.raises(InputError):
             BayesDPGMM(num_steps=2, restarts=1, **kw).fit(space)
 
@@ -308,3 +308,42 @@ def test_exported_globals_are_the_draws_behind_the_paths(fitted, space):
         for i in range(len(space.ids)):
             np.testing.assert_array_equal(path[win.rows(i)], post.paths[i][s])
     assert post.straddle == (0, 1)  # the centred window of 3: a change at c is one at frame c or c + 1
+
+
+def test_noise_floor_bounds_a_shrinking_component():
+    """With noise_floor f a component's variance is sigma^2 + f^2 (+ jitter): as sigma -> 0 its log-density at
+    its own mean stays at that of N(0, f^2), where without the floor it grows like -log sigma."""
+    X = torch.zeros(4, 3, dtype=torch.float64)
+    out = {}
+    for floor in (0.0, 0.1):
+        prior = ComponentPrior(dim=3, covariance="diagonal", noise_floor=floor, jitter=0.0)
+        out[floor] = [float(component_log_prob(X, {"mu": torch.zeros(1, 3, dtype=torch.float64),
+                                                   "sigma": torch.full((1, 3), s, dtype=torch.float64)}, prior)[0, 0])
+                      for s in (1e-2, 1e-4, 1e-6)]
+    assert out[0.0][2] > out[0.0][1] + 10 > out[0.0][0] + 20  # unbounded as sigma shrinks
+    bound = float(dist.Normal(0.0, 0.1).log_prob(torch.tensor(0.0))) * 3
+    np.testing.assert_allclose(out[0.1][1:], bound, rtol=1e-6)
+    assert out[0.1][0] < bound
+
+
+def test_pooled_noise_fits_and_exports_its_level(space):
+    m = BayesDPGMM(truncation=5, num_steps=30, min_steps=100, restarts=1, noise="pooled", noise_floor=0.1).fit(space)
+    g = m.global_draws(3, seed=0)
+    assert g["sigma_pool"][0].shape == (3, m.n_features_) and g["sigma_pool"][1] == ("feature",)
+    assert g["sigma"][0].shape == (3, 5, m.n_features_)
+    post = m.posterior(space, n_draws=4, seed=0)
+    assert all(np.all(np.isfinite(p)) for p in post.marginals)
+
+
+def test_noise_floor_stops_sigma_shrinking_on_noise_free_rows(space):
+    """Noise-free rows on a line: without the floor the regimes' sigma_k shrink towards the jitter (the likelihood
+    grows without bound, the ELBO keeps climbing); with it the likelihood stops rewarding sigma_k below the floor
+    and the prior holds it up."""
+    low = {}
+    for floor in (0.0, 0.1):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            m = BayesDPGMM(num_steps=400, restarts=1, noise_floor=floor).fit(space)
+        sigma = m.guide_.median()["sigma"].numpy()
+        low[floor] = float(sigma[m.weights_ > 0.05].min())
+    assert low[0.0] < 0.01 < low[0.1], low

@@ -30,6 +30,23 @@ much evidence the rows hold about the globals, fixed by the window length, not a
 change point between two windows stands for is a separate question (the straddle term of
 ``transitions/stage.py``; ``RegimePosterior.straddle``).
 
+Resolution and pooled noise. On noise-free rows a constant-velocity reach lies on a line (rank 1), so a component
+with its own sigma_k can shrink it to the jitter: each row's log-likelihood grows like -log sigma_k without bound
+and the ELBO never settles. The few windows at a transition that lie off every line (on the synthetic task three:
+the short landing step, the dwell, the departure) then cost ~1/sigma_k^2 in any tight regime, and one broad
+component with a large sigma takes all of them: each transition is entered and left, two change points three
+frames apart, which ``posterior.min_gap`` (3) does not merge. Two options act on it (both off by default):
+
+- ``noise_floor``: an sd added in quadrature to every sigma_k, so a regime's likelihood is bounded and the
+  noise-free fit settles (0.1 is a tenth of each standardised column's spread, the width tscdl-point's covariance
+  prior gives its components, ``cov_prior_scale``); the broad component still wins some transitions;
+- ``noise = "pooled"``: sigma_kj ~ LogNormal(log sigma_pool_j, pool_sd), sigma_pool ~ the noise prior, so the
+  components' sds vary around one level and no component is free to be many times broader than the regimes: the
+  off-line windows join a neighbouring regime. Like ``shared`` it costs F1 under control and sensor noise.
+
+Neither removes the other optimum that makes the step count a budget: under sensor noise a fit run longer
+collapses to two components with a higher ELBO, with or without the floor. Measured on the tuning seeds (benchmarks/dpgmm_tuning.py, docs/experiments-dpgmm.md).
+
 Defaults, chosen on the tuning seeds of ``benchmarks/synthetic_conditions.py`` (``TUNING_SEEDS``; the benchmarks
 report only the held-out seeds): rank 1 (a line per regime: constant-velocity segments; rank 2 lets one component
 span two segments that meet at a corner), sigma ~ LogNormal(log 0.17, 1.5). With the narrower noise_sd 0.5, sensor
@@ -94,7 +111,12 @@ class BayesDPGMM(ChangepointModel):
     covariance, rank : ``lowrank`` with ``rank`` factors (default), ``diagonal`` or ``full``
     mean_scale, noise_scale, noise_sd, factor_scale, lkj : component priors (``ComponentPrior``), standardised units
     noise : ``component`` (default: sigma_k per component) or ``shared`` (one sigma for all components; its fit
-        settles where the default's keeps climbing, docs/measurements.md "bayes-dpgmm at its optimum")
+        settles where the default's keeps climbing, docs/measurements.md "bayes-dpgmm at its optimum") or
+        ``pooled`` (sigma_kj ~ LogNormal(log sigma_pool_j, pool_sd), sigma_pool ~ the noise prior: components'
+        sds vary around a common level, so no component is much broader or tighter than the others)
+    noise_floor : an sd added in quadrature to every component's residual sd (variance sigma^2 + noise_floor^2),
+        standardised units: the resolution of the model (module docstring, "Resolution and pooled noise"); 0 (the
+        default) lets sigma shrink to ``jitter``
     tempering : power tau of each row's marginal likelihood sum_k pi_k N(x_n | k) in the fit (``poutine.scale`` on
         the data plate); ``"window"`` (default) = 1/window, since each frame appears in ``window`` overlapping rows
         and the product over rows counts its evidence that many times (module docstring, "Tempering"); ``None`` = 1.
@@ -123,7 +145,9 @@ class BayesDPGMM(ChangepointModel):
         "window": Int(lo=1), "window_mode": Choice("centred", "forward"), "basis": Choice("difference", "raw"),
         "truncation": Int(lo=1), "alpha": Float(gt=0), "alpha_prior": Optional(Pair(Float(gt=0))),
         "covariance": Choice(*COVARIANCES), "rank": Int(lo=1), "mean_scale": Float(gt=0), "noise_scale": Float(gt=0),
-        "noise_sd": Float(gt=0), "noise": Choice("component", "shared"), "factor_scale": Float(gt=0),
+        "noise_sd": Float(gt=0), "noise": Choice("component", "shared", "pooled"),
+        "pool_sd": Float(gt=0), "noise_floor": Float(ge=0),
+        "factor_scale": Float(gt=0),
         "lkj": Float(gt=0), "tempering": Optional(OneOf(Float(gt=0, le=1), Choice("window"))),
         "guide": Choice("normal", "map"), "init": Choice("kmeans", "sklearn"), "init_components": Optional(Int(lo=1)),
         "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0), "tol": Float(ge=0), "min_steps": Int(lo=0),
@@ -146,6 +170,8 @@ class BayesDPGMM(ChangepointModel):
         noise_scale: float = 0.17,
         noise_sd: float = 1.5,
         noise: str = "component",
+        pool_sd: float = 0.3,
+        noise_floor: float = 0.0,
         factor_scale: float = 1.0,
         lkj: float = 1.0,
         tempering: float | str | None = "window",
@@ -178,6 +204,8 @@ class BayesDPGMM(ChangepointModel):
         self.noise_scale = noise_scale
         self.noise_sd = noise_sd
         self.noise = noise
+        self.pool_sd = pool_sd
+        self.noise_floor = noise_floor
         self.factor_scale = factor_scale
         self.lkj = lkj
         self.tempering = tempering
@@ -220,8 +248,10 @@ class BayesDPGMM(ChangepointModel):
     def _check(self):
         if self.guide not in ("normal", "map"):
             raise InputError("guide", f"unknown guide {self.guide!r}", "use normal or map")
-        if self.noise not in ("component", "shared"):
-            raise InputError("noise", f"unknown noise {self.noise!r}", "use component or shared")
+        if self.noise not in ("component", "shared", "pooled"):
+            raise InputError("noise", f"unknown noise {self.noise!r}", "use component, shared or pooled")
+        if not float(self.noise_floor) >= 0.0:
+            raise InputError("noise_floor", f"must be >= 0, got {self.noise_floor}", "0 turns the floor off")
         if self.init not in ("kmeans", "sklearn"):
             raise InputError("init", f"unknown init {self.init!r}", "use kmeans or sklearn")
         if int(self.truncation) < 1:
@@ -242,7 +272,7 @@ class BayesDPGMM(ChangepointModel):
         self.prior_ = ComponentPrior(
             dim=d, covariance=self.covariance, rank=self.rank, mean_scale=self.mean_scale,
             noise_scale=self.noise_scale, noise_sd=self.noise_sd, factor_scale=self.factor_scale, lkj=self.lkj,
-            jitter=self.jitter,
+            noise_floor=self.noise_floor, jitter=self.jitter,
         )
         sub = self.subsample_size if self.subsample_size and self.subsample_size < N else None
         tau = self._tempering()
@@ -283,7 +313,24 @@ class BayesDPGMM(ChangepointModel):
             with torch.no_grad():
                 maps = [self._log_resp(Xt, guides[f.seed].median()).argmax(-1).numpy() for f in fits]
             self.diagnostics_["restart_ari"] = [[float(adjusted_rand_score(a, b)) for b in maps] for a in maps]
+            self.diagnostics_["restart_change_f1"] = self._change_agreement(win, maps, len(space.states))
         return self
+
+    def _change_agreement(self, win, maps: list[np.ndarray], n_demos: int) -> list[list[float]]:
+        """Boundary F1 (within +-window frames) between the restarts' MAP change points: restarts that label the
+        same segments differently (two reaches with one velocity in one component or two) agree here and not in
+        the ARI."""
+        from tscdl_bayes.metrics import boundary_scores_many
+
+        def changes(m):
+            out = []
+            for i in range(n_demos):
+                rows = win.rows(i)
+                out.append(win.t[rows][:-1][m[rows][:-1] != m[rows][1:]])
+            return out
+
+        cps = [changes(m) for m in maps]
+        return [[float(boundary_scores_many(a, b, int(self.window)).f1) for b in cps] for a in cps]
 
     def _sklearn_labels(self, Xs: np.ndarray) -> np.ndarray:
         from tscdl_bayes.inference.point_dpgmm import DPGMMSettings, fit_dpgmm
@@ -380,6 +427,7 @@ class BayesDPGMM(ChangepointModel):
         }
         if self.noise == "shared":
             dims["sigma"] = ("feature",)
+        dims["sigma_pool"] = ("feature",)
         for name, value in draws.items():
             out[name] = (value.numpy(), dims[name])
         return out

@@ -39,12 +39,15 @@ if TYPE_CHECKING:
 __all__ = ["dpgmm_model", "fit_restart"]
 
 
-def dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, shared_noise=False):
+def dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, noise="component", pool_sd=0.3):
     """The generative model (``changepoints/dpgmm.py``, module docstring); z is enumerated (callers apply
-    ``config_enumerate``)."""
+    ``config_enumerate``). ``noise``: ``component`` (sigma_k from the prior), ``shared`` (one sigma for all) or
+    ``pooled`` (sigma_k ~ LogNormal(log sigma_pool, pool_sd) around a shared level sigma_pool from the prior)."""
     N = X.shape[0]
-    if shared_noise:  # one residual sd per column for every component (outside the component plate)
+    if noise == "shared":  # one residual sd per column for every component (outside the component plate)
         sigma = pyro.sample("sigma", noise_prior(prior))
+    elif noise == "pooled":
+        pool = pyro.sample("sigma_pool", noise_prior(prior))
     if alpha_prior is not None:
         shape, rate = (torch.tensor(float(v), dtype=DTYPE) for v in alpha_prior)
         a = pyro.sample("alpha", dist.Gamma(shape, rate))
@@ -57,8 +60,10 @@ def dpgmm_model(X, K, prior, alpha, alpha_prior, subsample_size, tempering, shar
     else:
         log_pi = torch.zeros(1, dtype=DTYPE)
     with pyro.plate("component", K):
-        comps = sample_components(prior, noise=not shared_noise)
-    if shared_noise:
+        comps = sample_components(prior, noise=noise == "component")
+        if noise == "pooled":
+            comps["sigma"] = pyro.sample("sigma", dist.LogNormal(torch.log(pool), pool_sd).to_event(1))
+    if noise == "shared":
         comps["sigma"] = sigma.expand(K, prior.dim)
     with pyro.plate("data", N, subsample_size=subsample_size) as idx, poutine.scale(scale=tempering):
         ll = component_log_prob(X[idx], comps, prior)  # (K, B)
@@ -81,16 +86,20 @@ def fit_restart(r: int, seed: int, est: "BayesDPGMM", Xs: np.ndarray, K: int, k0
         k = k0 if est.init_components else int(np.clip(k0 + _INIT_SHIFTS[r % len(_INIT_SHIFTS)], 1, K))
         labels = kmeans_labels(Xs, k, seed)
     values, masses, _ = init_components(Xs, labels, K, est.prior_, rng)
-    shared = est.noise == "shared"
-    if shared:  # the mass-weighted rms of the clusters' residual sds
+    if est.noise in ("shared", "pooled"):  # the mass-weighted rms of the clusters' residual sds
         w = torch.as_tensor(masses / max(masses.sum(), 1e-12), dtype=DTYPE)[:, None]
-        values["sigma"] = torch.sqrt((w * values["sigma"] ** 2).sum(0))
+        level = torch.sqrt((w * values["sigma"] ** 2).sum(0))
+        if est.noise == "shared":
+            values["sigma"] = level
+        else:
+            values["sigma_pool"] = level
     if K > 1:
         values["beta"] = initial_sticks(masses)
     if alpha_prior is not None:
         values["alpha"] = torch.tensor(float(est.alpha), dtype=DTYPE)
     model = config_enumerate(
-        lambda X: dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau, shared), default="parallel"
+        lambda X: dpgmm_model(X, K, est.prior_, est.alpha, alpha_prior, sub, tau, est.noise, est.pool_sd),
+        default="parallel",
     )
     guide = auto_guide(model, ["z"], est.guide, init_to_value(values=values, fallback=init_to_median), est.init_scale)
     with fast_float():

@@ -48,7 +48,10 @@ class ComponentPrior:
     noise_scale, noise_sd : the per-column residual sd sigma ~ LogNormal(log noise_scale, noise_sd)
     factor_scale : prior sd of the entries of the low-rank factor W
     lkj : concentration of the LKJ prior on the correlation Cholesky factor (``full``)
-    jitter : variance added to every diagonal (a floor, so no component collapses onto identical rows)
+    noise_floor : an sd added in quadrature to every component's sigma (variance sigma^2 + noise_floor^2): the
+        resolution below which the model does not resolve the data, so a component's likelihood stays bounded
+        as its sigma shrinks (noise-free rows on a line); 0 lets sigma shrink to the jitter
+    jitter : variance added to every diagonal (a numerical floor, so no component collapses onto identical rows)
     """
 
     dim: int
@@ -59,6 +62,7 @@ class ComponentPrior:
     noise_sd: float = 1.0
     factor_scale: float = 1.0
     lkj: float = 1.0
+    noise_floor: float = 0.0
     jitter: float = 1e-6
 
     def __post_init__(self):
@@ -142,12 +146,12 @@ def component_log_prob(X: torch.Tensor, comps: dict[str, torch.Tensor], prior: C
     """log N(x_n | component) for components of any batch shape B: returns (*B, N).
 
     ``comps`` holds the sites of :func:`sample_components` (``mu`` (*B, d), ...). The diagonal gets
-    ``prior.jitter`` added (a variance floor).
+    ``prior.noise_floor ** 2 + prior.jitter`` added (the resolution floor and the numerical one).
     """
     mu = comps["mu"]
     batch, d = mu.shape[:-1], mu.shape[-1]
     mu2 = mu.reshape(-1, d)
-    var = comps["sigma"].reshape(-1, d) ** 2 + prior.jitter
+    var = comps["sigma"].reshape(-1, d) ** 2 + (prior.noise_floor**2 + prior.jitter)
     if prior.covariance == "lowrank":
         W = comps["W"].reshape(-1, d, comps["W"].shape[-1])
         ll = lowrank_log_prob(X, mu2, W, var)
