@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from synthetic_conditions import HELD_OUT_SEEDS, TUNING_SEEDS  # noqa: E402
+from synthetic_conditions import HELD_OUT_SEEDS, TUNING_SEEDS
 
 TOL = 3
 #: the candidates measured (docs/experiments-dpgmm.md): overrides of models/bayes-dpgmm.toml
@@ -81,7 +81,7 @@ def run_one(model: str, overrides: dict, cond: str, seed: int, demos: int) -> di
     from tscdl_bayes.config import load_model
     from tscdl_bayes.data.synthetic import synthesize
 
-    _limits = set_threads(1)  # noqa: F841
+    _limits = set_threads(1)  # keeps the thread limits for the process
     task = synthesize(demos, seed=seed, **SYNTHETIC_CONDITIONS[cond])
     preset = load_model(model)
     seg = (preset.with_overrides(overrides) if overrides else preset).build(random_state=seed)
@@ -118,13 +118,17 @@ def summarise(records: list[dict], candidates, conditions) -> None:
                 pt = {r["seed"]: r for r in records if r["candidate"] == "tscdl-point" and r["condition"] == cond}
                 if not rs:
                     continue
-                m = lambda k: float(np.mean([r[k] for r in rs]))  # noqa: E731
+                def m(k, rs=rs):
+                    return float(np.mean([r[k] for r in rs]))
+
+                cf1 = min([r["min_change_f1"] for r in rs if np.isfinite(r.get("min_change_f1", np.nan))],
+                          default=np.nan)
                 ptf = np.mean([pt[r["seed"]]["f1"] for r in rs if r["seed"] in pt]) if pt else np.nan
                 print(f"{cand:<16} {cond:<14} {x:>2} {m('f1'):>5.2f} {ptf:>5.2f} "
                       f"{sum(r['n_pred'] for r in rs):>4}/{sum(r['n_true'] for r in rs):<4} "
                       f"{sum(r['n_false'] for r in rs):>5} {sum(r['n_false_p90'] for r in rs):>5} "
                       f"{sum(r['converged'] for r in rs):>2}/{len(rs):<1} {m('steps'):>5.0f} "
-                      f"{min(r['min_ari'] for r in rs):>6.2f} {np.nanmin([r.get('min_change_f1', np.nan) for r in rs] + [np.inf]):>6.2f} "
+                      f"{min(r['min_ari'] for r in rs):>6.2f} {cf1:>6.2f} "
                       f"{m('seconds'):>5.1f}", flush=True)
 
 
@@ -141,7 +145,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from tscdl_bayes.cli.common import SYNTHETIC_CONDITIONS, set_threads
 
-    _limits = set_threads(1)  # noqa: F841
+    _limits = set_threads(1)  # keeps the thread limits for the process
     conditions = args.conditions or list(SYNTHETIC_CONDITIONS)
     pool = list(HELD_OUT_SEEDS[:20]) if args.held_out else list(TUNING_SEEDS)
     seeds = [s for s in pool if args.seeds is None or s in args.seeds]

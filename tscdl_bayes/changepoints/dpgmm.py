@@ -45,7 +45,8 @@ frames apart, which ``posterior.min_gap`` (3) does not merge. Two options act on
   off-line windows join a neighbouring regime. Like ``shared`` it costs F1 under control and sensor noise.
 
 Neither removes the other optimum that makes the step count a budget: under sensor noise a fit run longer
-collapses to two components with a higher ELBO, with or without the floor. Measured on the tuning seeds (benchmarks/dpgmm_tuning.py, docs/experiments-dpgmm.md).
+collapses to two components with a higher ELBO, with or without the floor. Measured on the tuning seeds
+(benchmarks/dpgmm_tuning.py, docs/experiments-dpgmm.md).
 
 Defaults, chosen on the tuning seeds of ``benchmarks/synthetic_conditions.py`` (``TUNING_SEEDS``; the benchmarks
 report only the held-out seeds): rank 1 (a line per regime: constant-velocity segments; rank 2 lets one component
