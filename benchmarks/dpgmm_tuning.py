@@ -42,6 +42,8 @@ CANDIDATES: dict[str, dict] = {
     "floor-0.1": {"changepoints.noise_floor": 0.1, "changepoints.num_steps": 400, "changepoints.min_steps": 100},
     "floor-0.1-long": {"changepoints.noise_floor": 0.1, "changepoints.num_steps": 1600, "changepoints.min_steps": 400},
     "floor-0.3": {"changepoints.noise_floor": 0.3},
+    "floor-long-rank2": {"changepoints.noise_floor": 0.1, "changepoints.rank": 2,
+                         "changepoints.num_steps": 1600, "changepoints.min_steps": 400},
     "pooled": {"changepoints.noise": "pooled", "changepoints.noise_floor": 0.1},
     "pooled-no-floor": {"changepoints.noise": "pooled", "changepoints.noise_floor": 0.0},
     "pooled-0.6-long": {"changepoints.noise": "pooled", "changepoints.pool_sd": 0.6, "changepoints.noise_floor": 0.1,
