@@ -42,6 +42,8 @@ CANDIDATES: dict[str, dict] = {
     "floor-0.1": {"changepoints.noise_floor": 0.1, "changepoints.num_steps": 400, "changepoints.min_steps": 100},
     "floor-0.1-long": {"changepoints.noise_floor": 0.1, "changepoints.num_steps": 1600, "changepoints.min_steps": 400},
     "floor-0.3": {"changepoints.noise_floor": 0.3},
+    "raw-floor-long": {"changepoints.noise_floor": 0.1, "changepoints.basis": "raw",
+                       "changepoints.num_steps": 1600, "changepoints.min_steps": 400},
     "floor-long-rank2": {"changepoints.noise_floor": 0.1, "changepoints.rank": 2,
                          "changepoints.num_steps": 1600, "changepoints.min_steps": 400},
     "pooled": {"changepoints.noise": "pooled", "changepoints.noise_floor": 0.1},
