@@ -126,7 +126,10 @@ def load_posterior(path: str | Path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         try:
-            return az.from_netcdf(str(path), engine="h5netcdf")
+            idata = az.from_netcdf(str(path), engine="h5netcdf")
+            for group in idata.groups():  # read once: the plots would read the file again per variable and row
+                getattr(idata, group).load()
+            return idata
         except Exception:  # noqa: BLE001 - a foreign or truncated file: the report says it is unreadable
             return None
 

@@ -14,9 +14,33 @@ import numpy as np
 from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.result import SegmentationResult
 
-__all__ = ["plot_segmentation", "MAX_PANELS"]
+__all__ = ["plot_segmentation", "plot_points", "MAX_PANELS"]
 
 MAX_PANELS = 24
+#: a trace longer than this many points is drawn from its per-column extremes (``plot_points``): more than twice
+#: the pixel columns of any panel here (10 in at 110 dpi), so the drawn line looks the same
+PLOT_POINTS = 4000
+
+
+def plot_points(x: np.ndarray, y: np.ndarray, max_points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` thinned for a line plot: at most about ``max_points`` points, the first and last point, a
+    minimum and a maximum of ``y`` in each of ``max_points // 2`` equal runs of samples, in order. At fewer runs
+    than the axes' pixel columns the envelope drawn is the one the whole trace draws (a pixel column shows the
+    range of the samples in it); shorter traces come back as they are."""
+    n = len(y)
+    if n <= max_points:
+        return x, y
+    bins = max_points // 2
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    width = int(np.diff(edges).max())
+    idx = edges[:-1, None] + np.arange(width)[None, :]
+    valid = idx < edges[1:, None]
+    pad = np.where(valid, y[np.minimum(idx, n - 1)], np.nan)
+    finite = np.isfinite(pad).any(axis=1)
+    lo = np.where(finite, np.nanargmin(np.where(np.isnan(pad), np.inf, pad), axis=1), 0)
+    hi = np.where(finite, np.nanargmax(np.where(np.isnan(pad), -np.inf, pad), axis=1), 0)
+    keep = np.unique(np.concatenate([[0, n - 1], edges[:-1] + lo, edges[:-1] + hi]))
+    return x[keep], y[keep]
 
 
 def _trace(demo) -> tuple[np.ndarray, list[str]]:
@@ -44,7 +68,7 @@ def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Pa
         trace, names = _trace(demo)
         frames = np.arange(1, demo.n_frames + 1)
         for j in range(trace.shape[1]):
-            ax.plot(frames, trace[:, j], lw=1.0, label=names[j])
+            ax.plot(*plot_points(frames, trace[:, j]), lw=1.0, label=names[j])
         for b in demo.label_boundaries():
             ax.axvline(b + 1, color="k", ls="--", lw=0.9, alpha=0.8)
         for t in result.transitions_for(demo_id):
@@ -57,7 +81,7 @@ def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Pa
                 ax.axvspan(t.t_lo + 1 - 0.5, t.t_hi + 1 + 0.5, color=color, alpha=0.12 * max(0.2, p), lw=0)
         if result.is_bayesian and demo_id in result.p_transition:
             ax2 = ax.twinx()
-            ax2.plot(frames, result.p_transition[demo_id], color="0.4", lw=0.8)
+            ax2.plot(*plot_points(frames, np.asarray(result.p_transition[demo_id])), color="0.4", lw=0.8)
             ax2.set_ylim(0, 1.05)
             ax2.set_yticks([0, 1])
             ax2.tick_params(labelsize=6)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.report.markup import fmt, html_table, png_file_uri, png_uri
+from tscdl_bayes.report.plots import plot_points
 from tscdl_bayes.result import SegmentationResult
 
 __all__ = ["section_overview", "section_timelines", "section_clusters", "section_regimes", "section_diagnostics",
@@ -36,7 +37,7 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
         trace = demo.kinematics if demo.kinematics is not None else demo.features
         names = list(demo.columns) if demo.kinematics is not None else [f"z{j + 1}" for j in range(trace.shape[1])]
         for j in range(min(4, trace.shape[1])):
-            ax.plot(frames[: len(trace)], trace[:, j], lw=0.9, label=names[j])
+            ax.plot(*plot_points(frames[: len(trace)], trace[:, j]), lw=0.9, label=names[j])
         ax.legend(fontsize=6, loc="upper right", ncol=4)
         for b in demo.label_boundaries() if demo.is_labelled else []:
             for a in (ax, axp):
@@ -57,7 +58,7 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
                         capsize=3, lw=1.2, alpha=max(0.3, w.hit))
     pt = result.p_transition.get(demo_id)
     if pt is not None:
-        axp.plot(frames[: len(pt)], pt, color="0.35", lw=0.9)
+        axp.plot(*plot_points(frames[: len(pt)], np.asarray(pt)), color="0.35", lw=0.9)
     axp.set_ylim(-0.02, 1.05)
     axp.set_ylabel("P(trans.)", fontsize=7)
     axp.set_xlabel("frame (1-based)", fontsize=7)
