@@ -31,12 +31,13 @@ from tscdl_bayes.states import StateSpace, stack_windows
 __all__ = ["ARHMMFit"]
 
 
-def _fit_restart(r: int, seed: int, est: "ARHMMFit", space: StateSpace, steps: Steps) -> SVIFit:
+def _fit_restart(r: int, seed: int, est: "ARHMMFit", space: StateSpace, steps: Steps, warm=None) -> SVIFit:
     """Restart ``r`` of the SVI fit, a job of its own (``inference.svi.best_of``): the initialisation from this
-    restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``."""
+    restart's seed, then SVI; keeps the fitted parameters (plain locations) and the initialisation in ``state``.
+    ``warm`` (a jackknife fold): (variational parameters to start from, the RegimeInit they descend from) instead."""
     seed_everything(seed)
-    init = est._initial(space, seed % (2**31), restart=r)
-    ref = est._register_params(init, est._torch_dtype())
+    init = est._initial(space, seed % (2**31), restart=r) if warm is None else warm[1]
+    ref = est._register_params(init, est._torch_dtype(), values=None if warm is None else warm[0])
     try:
         fit = run_svi(
             est._model,
@@ -205,12 +206,59 @@ class ARHMMFit:
         self.diagnostics_["n_regimes_init"] = int((usage > 0).sum())
         return self
 
+    def warm_start_from(self, fitted: "ARHMMFit") -> "ARHMMFit":
+        """Start the next SVI ``fit`` from ``fitted``'s parameters (a jackknife fold from the full fit), when
+        ``warm_start`` is on: one restart instead of ``restarts``, the fold still standardises its own data."""
+        if self.warm_start and getattr(fitted, "params_", None) is not None \
+                and getattr(fitted, "space_scale_", None) is not None:
+            self._warm = fitted
+        return self
+
+    def _warm_values(self, space: StateSpace) -> tuple[dict[str, np.ndarray], RegimeInit] | None:
+        """(the full fit's variational parameters in this fit's standardisation, the RegimeInit the full fit kept),
+        or None when there is no full fit or its parameters do not fit this one.
+
+        Each fit standardises on its own demos, x = (raw - m) / s, so a fold's state is x' = a x + c with
+        a = s_full / s_fold, c = (m_full - m_fold) / s_fold per dimension. The observed steps' model maps exactly:
+        A' = D A D^-1 (D = diag a), b' = a b + c - A' c, log sd' = log sd + log a, W' = D W; with an emission
+        (the SLDS's ``latent_dim``) the latent dynamics stay and C' = D C, d' = a d + c; the sensor noise
+        log r' = log r + log a. Scales follow (A_ij's by a_i / a_j, b's, W's, C's by a)."""
+        full = self.__dict__.pop("_warm", None)
+        if full is None or self.inference != "svi" or getattr(full, "dim_", None) != space.dim:
+            return None
+        p = {k: v.numpy().copy() for k, v in full.params_.items()}
+        a = np.asarray(full.space_scale_, float) / np.asarray(space.scale, float)
+        c = (np.asarray(full.space_mean_, float) - np.asarray(space.mean, float)) / np.asarray(space.scale, float)
+        if a.shape != (space.dim,) or not np.all(np.isfinite(a) & (a > 0)) or not np.all(np.isfinite(c)):
+            return None
+        if "C_loc" in p:  # y = C x + d: the latent state keeps its units
+            p["C_loc"], p["C_scale"] = a[:, None] * p["C_loc"], a[:, None] * p["C_scale"]
+            p["d_loc"], p["d_scale"] = a * p["d_loc"] + c, a * p["d_scale"]
+        else:
+            A = a[None, :, None] * p["A_loc"] / a[None, None, :]
+            p["b_loc"] = a * p["b_loc"] + c - A @ c
+            p["A_loc"], p["A_scale"] = A, p["A_scale"] * a[None, :, None] / a[None, None, :]
+            p["b_scale"] = a * p["b_scale"]
+            p["sd_loc"] = p["sd_loc"] + np.log(a)
+            if "W_loc" in p:
+                p["W_loc"], p["W_scale"] = a[:, None] * p["W_loc"], a[:, None] * p["W_scale"]
+        if "r_loc" in p:
+            p["r_loc"] = p["r_loc"] + np.log(a)
+        return p, full.init_
+
     def _fit_svi(self, space: StateSpace) -> None:
         steps = Steps.of(space, self._torch_dtype())
-        best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="SLDS SVI", args=(self, space, steps))
+        warm = self._warm_values(space)
+        if warm is None:
+            best, fits = best_of(_fit_restart, self.restarts, self.random_state, desc="SLDS SVI",
+                                 args=(self, space, steps))
+        else:  # a jackknife fold: one run from the full fit (its init_ is the full fit's start)
+            best, fits = best_of(_fit_restart, 1, self.random_state, desc="SLDS SVI", args=(self, space, steps, warm))
         self.params_, self.init_ = best.state
+        self.space_mean_, self.space_scale_ = np.asarray(space.mean, float), np.asarray(space.scale, float)
         self.diagnostics_ = {
             "inference": "svi",
+            "warm_started": warm is not None,
             "elbo": [[-v for v in f.losses] for f in fits],
             "final_elbo": [-f.final_loss for f in fits],
             "best_restart": fits.index(best),

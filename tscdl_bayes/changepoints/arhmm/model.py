@@ -105,6 +105,8 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
     inference : ``"svi"`` or ``"nuts"`` (small problems; validates the SVI posterior)
     num_steps, lr, lr_final, min_steps, rtol : SVI schedule and convergence check (``run_svi``)
     restarts : SVI restarts (each from its own k-means seed); the best final ELBO is kept
+    warm_start : a jackknife fold runs one SVI restart from the full fit's parameters (``warm_start_from``), mapped
+        into the fold's standardisation, instead of ``restarts`` from its own initialisations
     init_dwell, init_em_iters, init_merge : the initialisation's sticky hard EM and merges (``arhmm/init.py``)
     init_start : where the initialisation starts: ``"kmeans"`` (k-means on positions), ``"temporal"`` (bottom-up
         merges of single steps in time, ``arhmm.init.temporal_labels``) or ``"mixed"`` (restarts cycle through
@@ -132,7 +134,7 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
         "alpha": Float(gt=0), "kappa": Float(ge=0), "a_scale": Float(gt=0), "b_scale": Float(gt=0),
         "noise_scale": Float(gt=0), "noise_spread": Float(gt=0), "noise_floor": Float(ge=0), "factor_scale": Float(gt=0),
         "inference": Choice("svi", "nuts"), "num_steps": Int(lo=1), "lr": Float(gt=0), "lr_final": Float(gt=0),
-        "min_steps": Int(lo=0), "rtol": Float(ge=0), "restarts": Int(lo=1), "init_dwell": Float(gt=0),
+        "min_steps": Int(lo=0), "rtol": Float(ge=0), "restarts": Int(lo=1), "warm_start": Bool(), "init_dwell": Float(gt=0),
         "init_em_iters": Int(lo=0), "init_merge": Bool(),
         "init_start": Choice("kmeans", "temporal", "mixed"), "nuts_samples": Int(lo=1), "nuts_warmup": Int(lo=0),
         "nuts_max_tree_depth": Int(lo=1), "dtype": Choice("float32", "float64"), "progress": Optional(Bool()),
@@ -168,6 +170,7 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
         min_steps: int = 200,
         rtol: float = 1e-4,
         restarts: int = 3,
+        warm_start: bool = True,
         init_dwell: float = 10.0,
         init_em_iters: int = 5,
         init_merge: bool = True,
@@ -205,6 +208,7 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
         self.min_steps = min_steps
         self.rtol = rtol
         self.restarts = restarts
+        self.warm_start = warm_start
         self.init_dwell = init_dwell
         self.init_em_iters = init_em_iters
         self.init_merge = init_merge
@@ -386,9 +390,10 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
         loc0, scale0 = self._ref[site]
         return loc0 + scale0 * pyro.param(f"{site}_shift")
 
-    def _register_params(self, init: RegimeInit, dtype) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """Put the initial variational parameters in Pyro's param store; return the whitening references."""
-        values = self._guide_init(init)
+    def _register_params(self, init: RegimeInit | None, dtype, values: dict | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Put the initial variational parameters (``values``, else those at ``init``) in Pyro's param store; return
+        the whitening references."""
+        values = dict(self._guide_init(init) if values is None else values)
         ref = {}
         for site in self._WHITENED:
             if f"{site}_loc" in values:
