@@ -31,7 +31,7 @@ from tscdl_bayes.result import PosteriorDraws, SegmentationResult
 
 __all__ = [
     "build_inference_data", "write_posterior", "load_posterior", "regime_draws", "sampler_summary", "plot_trace_png",
-    "plot_forest_png",
+    "plot_forest_png", "plotted_transitions", "MAX_PLOTTED_TRANSITIONS",
 ]
 
 #: per-regime summaries a change-point model's ``global_draws`` may export (SLDS / AR-HMM), and regime weights
@@ -203,11 +203,37 @@ def _plot_png(draw, path: str | Path) -> Path:
     return Path(path)
 
 
+#: transition times drawn in the ArviZ plots of a model without per-regime globals (every one is in posterior.nc);
+#: a plot's cost grows with its rows, and 40 rows already fill the figure
+MAX_PLOTTED_TRANSITIONS = 40
+
+
 def _plot_vars(idata, var_names):
     names = var_names or [v for v in REGIME_VARIABLES + WEIGHT_VARIABLES if v in idata.posterior.data_vars]
     if not names:
         names = [v for v in ("transition_time",) if v in idata.posterior.data_vars]
     return names
+
+
+def plotted_transitions(idata, var_names: list[str] | None = None) -> tuple[int, int] | None:
+    """(transition times drawn, transition times in the fit) when the plots show transition times, else None."""
+    names = _plot_vars(idata, var_names) if idata is not None else []
+    if "transition_time" not in names:
+        return None
+    n = int(idata.posterior.sizes.get("transition_id", 0))
+    return min(n, MAX_PLOTTED_TRANSITIONS), n
+
+
+def _shown(idata, names):
+    """``idata`` with only the first ``MAX_PLOTTED_TRANSITIONS`` transition times when those are plotted."""
+    shown = plotted_transitions(idata, names)
+    if shown is None or shown[0] == shown[1]:
+        return idata
+    import arviz as az
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        return az.InferenceData(posterior=idata.posterior[names].isel(transition_id=slice(0, shown[0])))
 
 
 def plot_trace_png(idata, path: str | Path, var_names: list[str] | None = None) -> Path | None:
@@ -217,6 +243,7 @@ def plot_trace_png(idata, path: str | Path, var_names: list[str] | None = None) 
     names = _plot_vars(idata, var_names) if idata is not None else []
     if not names:
         return None
+    idata = _shown(idata, names)
     return _plot_png(lambda: az.plot_trace(idata, var_names=names, compact=True, figsize=(9, 2.2 * len(names))), path)
 
 
@@ -231,6 +258,7 @@ def plot_forest_png(idata, path: str | Path, var_names: list[str] | None = None)
     names = _plot_vars(idata, var_names) if idata is not None else []
     if not names:
         return None
+    idata = _shown(idata, names)
     n_rows = max(int(np.prod(idata.posterior[v].shape[2:])) for v in names)
 
     def draw():

@@ -219,8 +219,12 @@ def section_diagnostics(data: dict, idata, tmp_dir: Path | None) -> str:
         parts.append(html_table(["variable"] + cols, [[html.escape(r["variable"])] + [fmt(r[c]) for c in cols]
                                                   for r in diag["nuts"]]))
     if idata is not None and tmp_dir is not None:
-        from tscdl_bayes.report.arviz import plot_forest_png, plot_trace_png
+        from tscdl_bayes.report.arviz import plot_forest_png, plot_trace_png, plotted_transitions
 
+        shown = plotted_transitions(idata)
+        if shown is not None and shown[0] < shown[1]:
+            parts.append(f"<p class='muted'>The ArviZ plots show the first {shown[0]} of {shown[1]} transition times; "
+                         "every one is in posterior.nc.</p>")
         for name, fn in (("trace", plot_trace_png), ("forest", plot_forest_png)):
             try:
                 uri = png_file_uri(fn(idata, tmp_dir / f"{name}.png"))
