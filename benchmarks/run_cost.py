@@ -12,6 +12,11 @@ same invocation, so the ratios come from one machine state.
 
     python benchmarks/run_cost.py [--models tscdl-point,bayes-dpgmm,arhmm,slds] [--demos 6,16,64] [--repeats 1]
     python benchmarks/run_cost.py --profile --models arhmm --demos 6 [--top 30]   # cProfile of one run each
+    python benchmarks/run_cost.py --long 80000 --models activity    # one stitched smartwatch recording instead
+
+``--long T`` runs on one recording of T frames made by stitching the smartwatch recordings end to end at 10 Hz
+(``benchmarks/_real_data.py``; ``make bench`` installs them), written once as a demo folder under
+``$TMPDIR/tscdl-run-cost``.
 
 ``--profile`` runs each pair once under cProfile instead (timings inflated by the profiler), prints the functions
 with the most cumulative time and writes the stats to ``$TMPDIR/tscdl-run-cost/<model>-<demos>.prof``.
@@ -95,10 +100,29 @@ finally:
 """
 
 
-def _cli_args(model: str, demos: int, out: Path, jackknife: bool, seed: int) -> list[str]:
-    args = ["run", "--model", model, "--out", str(out), "--force", "--synthetic", "control-noise",
-            "--synthetic-demos", str(demos), "--seed", str(seed), "--no-progress"]
+def _cli_args(model: str, demos: int, out: Path, jackknife: bool, seed: int, data: Path | None = None) -> list[str]:
+    task = [str(data)] if data is not None else ["--synthetic", "control-noise", "--synthetic-demos", str(demos)]
+    args = ["run", *task, "--model", model, "--out", str(out), "--force", "--seed", str(seed), "--no-progress"]
     return args + (["--jackknife"] if jackknife else [])
+
+
+def long_recording(frames: int) -> Path:
+    """A demo folder of one recording of ``frames`` frames: the smartwatch recordings (10 Hz) end to end, repeated."""
+    import numpy as np
+
+    folder = WORK / f"watch-{frames}"
+    path = folder / "kinematics" / "d1.csv"
+    if not path.exists():
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from _real_data import WATCH_EXERCISES, _watch_demos
+
+        parts = _watch_demos(subjects=range(1, 11), sides=(0, 1), order=tuple(WATCH_EXERCISES), seconds=None,
+                             rate_hz=10.0)
+        x = np.concatenate([d.kinematics for d in parts])
+        x = np.concatenate([x] * -(-frames // len(x)))[:frames]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(path, x, delimiter=",", header=",".join(parts[0].columns), comments="", fmt="%.6g")
+    return folder
 
 
 def _env() -> dict[str, str]:
@@ -119,15 +143,15 @@ def _import_self_times(stderr: str) -> dict[str, float]:
     return times
 
 
-def time_run(model: str, demos: int, jackknife: bool = False, seed: int = 0) -> dict[str, float]:
+def time_run(model: str, demos: int, jackknife: bool = False, seed: int = 0, data: Path | None = None) -> dict[str, float]:
     """Wall seconds of one ``tscdl run`` in a fresh child and its split: import, fit, draws, outputs, rest."""
     WORK.mkdir(parents=True, exist_ok=True)
     stem = f"{model}-{demos}"
     record = WORK / f"{stem}.json"
     cmd = [sys.executable, "-X", "importtime", "-c", _CHILD, str(record),
-           *_cli_args(model, demos, WORK / stem, jackknife, seed)]
+           *_cli_args(model, demos, WORK / stem, jackknife, seed, data)]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, cwd=WORK)
+    proc = subprocess.run(cmd, check=False, env=_env(), capture_output=True, text=True, cwd=WORK)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         tail = "\n".join(line for line in proc.stderr.splitlines() if not line.startswith("import time:"))
@@ -142,11 +166,12 @@ def time_run(model: str, demos: int, jackknife: bool = False, seed: int = 0) -> 
     return split
 
 
-def profile_run(model: str, demos: int, top: int, jackknife: bool = False, seed: int = 0) -> Path:
+def profile_run(model: str, demos: int, top: int, jackknife: bool = False, seed: int = 0,
+                data: Path | None = None) -> Path:
     WORK.mkdir(parents=True, exist_ok=True)
     stats = WORK / f"{model}-{demos}.prof"
     cmd = [sys.executable, "-c", _PROFILE, str(stats), str(top),
-           *_cli_args(model, demos, WORK / f"{model}-{demos}-prof", jackknife, seed)]
+           *_cli_args(model, demos, WORK / f"{model}-{demos}-prof", jackknife, seed, data)]
     subprocess.run(cmd, env=_env(), check=True, cwd=WORK)
     return stats
 
@@ -158,19 +183,23 @@ def main(argv=None) -> int:
     p.add_argument("--demos", default="6,16,64", help="comma-separated demo counts of the synthetic task")
     p.add_argument("--repeats", type=int, default=1, help="runs per pair; the fastest is kept")
     p.add_argument("--jackknife", action="store_true", help="run with --jackknife")
+    p.add_argument("--long", type=int, default=None, metavar="T",
+                   help="one stitched smartwatch recording of T frames instead of the synthetic task")
     p.add_argument("--profile", action="store_true", help="one cProfile run per pair instead of timings")
     p.add_argument("--top", type=int, default=30, help="functions printed per profile")
     args = p.parse_args(argv)
     models = ["tscdl-point"] + [m for m in args.models.split(",") if m and m != "tscdl-point"]
-    counts = [int(n) for n in args.demos.split(",")]
+    counts = [int(n) for n in args.demos.split(",")] if args.long is None else [1]
+    data = None if args.long is None else long_recording(args.long)
     if args.profile:
         for n in counts:
             for m in models[1:] or models:
                 print(f"\n=== {m}, {n} demos: cProfile, cumulative ===", flush=True)
-                print(f"stats: {profile_run(m, n, args.top, args.jackknife)}")
+                print(f"stats: {profile_run(m, n, args.top, args.jackknife, data=data)}")
         return 0
     load = os.getloadavg()[0]
-    print(f"tscdl run, built-in task (control noise){', --jackknife' if args.jackknife else ''}; "
+    what = "built-in task (control noise)" if data is None else f"one {args.long}-frame recording ({data})"
+    print(f"tscdl run, {what}{', --jackknife' if args.jackknife else ''}; "
           f"load average {load:.1f} on {os.cpu_count()} cores at the start")
     head = f"{'model':12s} {'demos':>5s} {'wall s':>7s} {'x point':>7s} " + " ".join(
         f"{k:>8s}" for k in ("import", "fit", "draws", "outputs", "rest"))
@@ -178,7 +207,7 @@ def main(argv=None) -> int:
     for n in counts:
         base = None
         for m in models:
-            runs = [time_run(m, n, args.jackknife) for _ in range(max(1, args.repeats))]
+            runs = [time_run(m, n, args.jackknife, data=data) for _ in range(max(1, args.repeats))]
             best = min(runs, key=lambda r: r["wall"])
             base = best["wall"] if m == "tscdl-point" else base
             print(f"{m:12s} {n:5d} {best['wall']:7.1f} {best['wall'] / base:7.2f} " + " ".join(

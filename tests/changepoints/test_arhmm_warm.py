@@ -11,7 +11,7 @@ from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.data.synthetic_slds import make_slds
 from tscdl_bayes.states import build_states
 
-KW = dict(n_regimes=4, restarts=2, num_steps=120, min_steps=100, progress=False, random_state=0)
+KW = {"n_regimes": 4, "restarts": 2, "num_steps": 120, "min_steps": 100, "progress": False, "random_state": 0}
 
 
 @pytest.fixture(scope="module")

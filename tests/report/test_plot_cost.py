@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from tscdl_bayes.report.arviz import MAX_PLOTTED_TRANSITIONS, plot_forest_png, plot_trace_png, plotted_transitions
+from tscdl_bayes.report.arviz import (
+    MAX_PLOTTED_TRANSITIONS,
+    plot_forest_png,
+    plot_trace_png,
+    plotted_transitions,
+)
 from tscdl_bayes.report.plots import plot_points
 
 
