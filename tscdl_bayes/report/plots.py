@@ -14,12 +14,12 @@ import numpy as np
 from tscdl_bayes.data.demo import DemoSet
 from tscdl_bayes.result import SegmentationResult
 
-__all__ = ["plot_segmentation", "plot_points", "MAX_PANELS"]
+__all__ = ["plot_segmentation", "plot_points", "vertical_marks", "MAX_PANELS"]
 
 MAX_PANELS = 24
-#: a trace longer than this many points is drawn from its per-column extremes (``plot_points``): more than twice
-#: the pixel columns of any panel here (10 in at 110 dpi), so the drawn line looks the same
-PLOT_POINTS = 4000
+#: a trace longer than this many points is drawn from its runs' extremes (``plot_points``): 5,000 runs, over four
+#: times the pixel columns of any panel here (10 in at 110 dpi), so the drawn line looks the same
+PLOT_POINTS = 10_000
 
 
 def plot_points(x: np.ndarray, y: np.ndarray, max_points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -51,12 +51,30 @@ def _trace(demo) -> tuple[np.ndarray, list[str]]:
     return z, [f"z{j + 1}" for j in range(z.shape[1])]
 
 
+def vertical_marks(ax, xs, rgba, lw: float, spans=None, span_rgba=None) -> None:
+    """``ax.axvline(x)`` at every ``xs`` (colours ``rgba``, one row each) and ``ax.axvspan(lo, hi)`` at every
+    ``spans`` (``span_rgba``), drawn as one line collection and one polygon collection: the same marks at the same
+    layers (lines above the traces' patches, spans below), without an artist per mark (a long recording has
+    thousands). Neither moves the data limits, as axvline and axvspan do not in y."""
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    through = ax.get_xaxis_transform()  # x in data, y in axes units: the full height
+    if spans is not None and len(spans):
+        verts = [((lo, 0.0), (lo, 1.0), (hi, 1.0), (hi, 0.0)) for lo, hi in spans]
+        ax.add_collection(PolyCollection(verts, facecolors=span_rgba, edgecolors="none", linewidths=0,
+                                         transform=through, zorder=1), autolim=False)
+    if len(xs):
+        ax.add_collection(LineCollection([((x, 0.0), (x, 1.0)) for x in xs], colors=rgba, linewidths=lw,
+                                         transform=through, zorder=2), autolim=False)
+
+
 def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Path, *, min_p: float = 0.5) -> Path:
     """Draw up to ``MAX_PANELS`` demos (in result order) and save a PNG atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
 
     from tscdl_bayes.fileio import atomic_path
 
@@ -71,14 +89,18 @@ def plot_segmentation(result: SegmentationResult, demos: DemoSet, path: str | Pa
             ax.plot(*plot_points(frames, trace[:, j]), lw=1.0, label=names[j])
         for b in demo.label_boundaries():
             ax.axvline(b + 1, color="k", ls="--", lw=0.9, alpha=0.8)
+        xs, rgba, spans, span_rgba = [], [], [], []
         for t in result.transitions_for(demo_id):
             p = 1.0 if np.isnan(t.p_exists) else float(t.p_exists)
             if p <= 0.0:
                 continue
             color = "tab:red" if (np.isnan(t.p_exists) or t.p_exists > min_p) else "tab:orange"
-            ax.axvline(t.frame + 1, color=color, lw=1.6, alpha=max(0.2, p))
+            xs.append(t.frame + 1)
+            rgba.append(to_rgba(color, max(0.2, p)))
             if not np.isnan(t.t_lo):
-                ax.axvspan(t.t_lo + 1 - 0.5, t.t_hi + 1 + 0.5, color=color, alpha=0.12 * max(0.2, p), lw=0)
+                spans.append((t.t_lo + 1 - 0.5, t.t_hi + 1 + 0.5))
+                span_rgba.append(to_rgba(color, 0.12 * max(0.2, p)))
+        vertical_marks(ax, xs, rgba, 1.6, spans, span_rgba)
         if result.is_bayesian and demo_id in result.p_transition:
             ax2 = ax.twinx()
             ax2.plot(*plot_points(frames, np.asarray(result.p_transition[demo_id])), color="0.4", lw=0.8)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.report.markup import fmt, html_table, png_file_uri, png_uri
-from tscdl_bayes.report.plots import plot_points
+from tscdl_bayes.report.plots import plot_points, vertical_marks
 from tscdl_bayes.result import SegmentationResult
 
 __all__ = ["section_overview", "section_timelines", "section_clusters", "section_regimes", "section_diagnostics",
@@ -29,6 +29,7 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
 
     n = result.n_frames[result.demo_ids.index(demo_id)]
     frames = np.arange(1, n + 1)
@@ -46,12 +47,16 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
         ax.text(0.5, 0.5, "kinematics not available to the report", ha="center", va="center", transform=ax.transAxes,
                 fontsize=8, color="0.4")
     ymax = ax.get_ylim()[1]
+    xs, rgba, spans, span_rgba = [], [], [], []
     for t in result.transitions_for(demo_id):
         p = 1.0 if math.isnan(t.p_exists) else float(t.p_exists)
         color = "tab:red" if p > min_p else "tab:orange"
-        ax.axvline(t.frame + 1, color=color, lw=1.5, alpha=max(0.25, p))
+        xs.append(t.frame + 1)
+        rgba.append(to_rgba(color, max(0.25, p)))
         if not math.isnan(t.t_lo):
-            ax.axvspan(t.t_lo + 0.5, t.t_hi + 1.5, color=color, alpha=0.15, lw=0)
+            spans.append((t.t_lo + 0.5, t.t_hi + 1.5))
+            span_rgba.append(to_rgba(color, 0.15))
+    vertical_marks(ax, xs, rgba, 1.5, spans, span_rgba)
     for w in (result.jackknife or []):
         if w.demo == demo_id:
             ax.errorbar([w.mean + 1], [ymax], xerr=[[w.sd], [w.sd]], fmt="v", color="tab:purple", ms=4,
