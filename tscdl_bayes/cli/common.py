@@ -63,13 +63,21 @@ def add_parallel_options(p: argparse.ArgumentParser, what: str = "jackknife fold
 
 
 def set_threads(n: int):
-    """Limit torch and BLAS to ``n`` threads; returns the threadpoolctl limiter (keep it alive)."""
+    """Limit torch and BLAS to ``n`` threads; returns the threadpoolctl limiter (keep it alive).
+
+    torch is not imported for this (2 s; a point-estimate run never needs it): when it is not loaded yet, the
+    OpenMP and MKL variables it reads at import time say ``n``, as they do for any worker process started later."""
     if n < 1:
         raise InputError("--threads", f"must be at least 1, got {n}")
-    import torch
+    import os
+    import sys
+
     from threadpoolctl import threadpool_limits
 
-    torch.set_num_threads(n)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(n)
+    else:
+        os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(n)
     return threadpool_limits(limits=n)
 
 
