@@ -10,7 +10,7 @@ each phase, and are taken out of that phase, so ``import`` is every import of th
 is the remainder of the wall time (interpreter start, loading the task, the printout). ``tscdl-point`` runs in the
 same invocation, so the ratios come from one machine state.
 
-    python benchmarks/run_cost.py [--models tscdl-point,bayes-dpgmm,arhmm,slds] [--demos 6,16,64] [--repeats 1]
+    python benchmarks/run_cost.py [--models bayes-dpgmm,arhmm,slds] [--demos 6,16,64] [--repeats 1]  # default: every preset
     python benchmarks/run_cost.py --profile --models arhmm --demos 6 [--top 30]   # cProfile of one run each
     python benchmarks/run_cost.py --long 80000 --models activity    # one stitched smartwatch recording instead
 
@@ -178,8 +178,9 @@ def profile_run(model: str, demos: int, top: int, jackknife: bool = False, seed:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--models", default="tscdl-point,bayes-dpgmm,arhmm,slds",
-                   help="comma-separated presets (tscdl-point is always run, first)")
+    presets = sorted(path.stem for path in (ROOT / "models").glob("*.toml"))
+    p.add_argument("--models", default=",".join(presets),
+                   help="comma-separated presets (default: every shipped one; tscdl-point is always run, first)")
     p.add_argument("--demos", default="6,16,64", help="comma-separated demo counts of the synthetic task")
     p.add_argument("--repeats", type=int, default=1, help="runs per pair; the fastest is kept")
     p.add_argument("--jackknife", action="store_true", help="run with --jackknife")
