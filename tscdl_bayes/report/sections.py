@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.report.markup import fmt, html_table, png_file_uri, png_uri
+from tscdl_bayes.report.plots import plot_points, vertical_marks
 from tscdl_bayes.result import SegmentationResult
 
 __all__ = ["section_overview", "section_timelines", "section_clusters", "section_regimes", "section_diagnostics",
@@ -28,6 +29,7 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
 
     n = result.n_frames[result.demo_ids.index(demo_id)]
     frames = np.arange(1, n + 1)
@@ -36,7 +38,7 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
         trace = demo.kinematics if demo.kinematics is not None else demo.features
         names = list(demo.columns) if demo.kinematics is not None else [f"z{j + 1}" for j in range(trace.shape[1])]
         for j in range(min(4, trace.shape[1])):
-            ax.plot(frames[: len(trace)], trace[:, j], lw=0.9, label=names[j])
+            ax.plot(*plot_points(frames[: len(trace)], trace[:, j]), lw=0.9, label=names[j])
         ax.legend(fontsize=6, loc="upper right", ncol=4)
         for b in demo.label_boundaries() if demo.is_labelled else []:
             for a in (ax, axp):
@@ -45,19 +47,23 @@ def _timeline(result: SegmentationResult, demo_id: str, demo=None, min_p: float 
         ax.text(0.5, 0.5, "kinematics not available to the report", ha="center", va="center", transform=ax.transAxes,
                 fontsize=8, color="0.4")
     ymax = ax.get_ylim()[1]
+    xs, rgba, spans, span_rgba = [], [], [], []
     for t in result.transitions_for(demo_id):
         p = 1.0 if math.isnan(t.p_exists) else float(t.p_exists)
         color = "tab:red" if p > min_p else "tab:orange"
-        ax.axvline(t.frame + 1, color=color, lw=1.5, alpha=max(0.25, p))
+        xs.append(t.frame + 1)
+        rgba.append(to_rgba(color, max(0.25, p)))
         if not math.isnan(t.t_lo):
-            ax.axvspan(t.t_lo + 0.5, t.t_hi + 1.5, color=color, alpha=0.15, lw=0)
+            spans.append((t.t_lo + 0.5, t.t_hi + 1.5))
+            span_rgba.append(to_rgba(color, 0.15))
+    vertical_marks(ax, xs, rgba, 1.5, spans, span_rgba)
     for w in (result.jackknife or []):
         if w.demo == demo_id:
             ax.errorbar([w.mean + 1], [ymax], xerr=[[w.sd], [w.sd]], fmt="v", color="tab:purple", ms=4,
                         capsize=3, lw=1.2, alpha=max(0.3, w.hit))
     pt = result.p_transition.get(demo_id)
     if pt is not None:
-        axp.plot(frames[: len(pt)], pt, color="0.35", lw=0.9)
+        axp.plot(*plot_points(frames[: len(pt)], np.asarray(pt)), color="0.35", lw=0.9)
     axp.set_ylim(-0.02, 1.05)
     axp.set_ylabel("P(trans.)", fontsize=7)
     axp.set_xlabel("frame (1-based)", fontsize=7)
@@ -224,8 +230,12 @@ def section_diagnostics(data: dict, idata, tmp_dir: Path | None) -> str:
         parts.append(html_table(["variable"] + cols, [[html.escape(r["variable"])] + [fmt(r[c]) for c in cols]
                                                   for r in diag["nuts"]]))
     if idata is not None and tmp_dir is not None:
-        from tscdl_bayes.report.arviz import plot_forest_png, plot_trace_png
+        from tscdl_bayes.report.arviz import plot_forest_png, plot_trace_png, plotted_transitions
 
+        shown = plotted_transitions(idata)
+        if shown is not None and shown[0] < shown[1]:
+            parts.append(f"<p class='muted'>The ArviZ plots show the first {shown[0]} of {shown[1]} transition times; "
+                         "every one is in posterior.nc.</p>")
         for name, fn in (("trace", plot_trace_png), ("forest", plot_forest_png)):
             try:
                 uri = png_file_uri(fn(idata, tmp_dir / f"{name}.png"))
