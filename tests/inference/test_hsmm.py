@@ -1,13 +1,13 @@
-"""The minimum-duration chain's exact inference against the dense expanded HMM (and brute force via hmm.py)."""
+"""The minimum-duration chain's exact inference against brute force: every regime path of a tiny case, weighted."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
-import torch
 
-from tscdl_bayes.inference.hmm import hmm_smoother
-from tscdl_bayes.inference.hsmm import expanded_dense, hsmm_counts, hsmm_sample, hsmm_smoother
+from tscdl_bayes.inference.hsmm import hsmm_counts, hsmm_sample, hsmm_smoother
 
 
 def _chain(K, D, T, seed, n=2):
@@ -24,33 +24,55 @@ def _chain(K, D, T, seed, n=2):
     return log_pi, np.log(a), np.log1p(-a), log_B, loglik
 
 
+def _enumerate(log_pi, log_a, log_1ma, log_B, loglik, D):
+    """Exact posterior summaries of one sequence by listing all K^T regime paths (the model's definition, nothing of
+    hsmm.py): a regime lasts at least D steps (the last one too, when T >= D); after that it stays with a_k or moves
+    to j != k with (1 - a_k) B[k, j]. Returns log p(y), P(regime k at t) (T, K), P(new regime at t) (T,), expected
+    tail stays (K,) and changes k -> j (K, K), P(first regime k) (K,)."""
+    T, K = loglik.shape
+    paths = np.array(list(itertools.product(range(K), repeat=T)))  # (P, T)
+    P = len(paths)
+    logw = log_pi[paths[:, 0]] + loglik[0, paths[:, 0]]
+    run = np.ones(P, dtype=int)  # steps spent in the current regime so far
+    stays, changes, entry = np.zeros((P, K)), np.zeros((P, K, K)), np.zeros((P, T))
+    rows = np.arange(P)
+    for t in range(1, T):
+        prev, cur = paths[:, t - 1], paths[:, t]
+        same, grown = prev == cur, run >= D
+        step = np.where(same, np.where(grown, log_a[prev], 0.0),
+                        np.where(grown, log_1ma[prev] + log_B[prev, cur], -np.inf))
+        logw = logw + step + loglik[t, cur]
+        stays[rows, prev] += same & grown
+        changes[rows, prev, cur] += ~same
+        entry[:, t] = ~same
+        run = np.where(same, run + 1, 1)
+    if T >= D:
+        logw[run < D] = -np.inf
+    m = logw.max()
+    log_z = m + np.log(np.exp(logw - m).sum())
+    w = np.exp(logw - log_z)
+    occupancy = np.stack([w @ (paths == k) for k in range(K)], axis=1)
+    first = np.array([w[paths[:, 0] == k].sum() for k in range(K)])
+    return log_z, occupancy, w @ entry, w @ stays, np.einsum("p,pij->ij", w, changes), first
+
+
 @pytest.mark.parametrize("K,D", [(2, 1), (3, 2), (2, 3), (3, 4)])
-def test_smoother_matches_the_dense_expanded_chain(K, D):
+def test_smoother_matches_brute_force_enumeration(K, D):
     T = 9
     log_pi, log_a, log_1ma, log_B, loglik = _chain(K, D, T, seed=K * 10 + D)
-    lengths = np.array([T, T - 3])
+    lengths = np.array([T, T - 3])  # the second sequence is padded
     post = hsmm_smoother(log_pi, log_a, log_1ma, log_B, loglik, lengths, D)
     for b in range(2):
         n = lengths[b]
-        init, trans = expanded_dense(log_pi[b], log_a[b], log_1ma[b], log_B[b], D)
-        ll = np.repeat(loglik[b, :n], D, axis=1)  # expanded state (k, c) emits like regime k
-        if D >= 2:  # the last regime, too, must have lasted D steps: only tail states may end the sequence
-            ll[n - 1, np.arange(K * D) % D != D - 1] = -np.inf
-        dense = hmm_smoother(torch.tensor(init), torch.tensor(trans), torch.tensor(ll))
-        assert post.log_marginal[b] == pytest.approx(float(dense.log_marginal), abs=1e-9)
-        occ = dense.smoothed.numpy().reshape(n, K, D).sum(-1)
+        log_z, occ, entry, stays, changes, first = _enumerate(log_pi[b], log_a[b], log_1ma[b], log_B[b],
+                                                              loglik[b, :n], D)
+        assert post.log_marginal[b] == pytest.approx(log_z, abs=1e-9)
         np.testing.assert_allclose(post.occupancy[b, :n], occ, atol=1e-9)
-        pair = dense.pairwise.numpy().reshape(n - 1, K, D, K, D)
-        change = pair.sum((2, 4))
-        idx = np.arange(K)
-        stays_dense = pair[:, idx, D - 1, idx, D - 1].sum(0) if D > 1 else change[:, idx, idx].sum(0)
-        change_off = change.copy()
-        change_off[:, idx, idx] = 0.0
-        if D > 1:
-            np.testing.assert_allclose(post.stays[b], stays_dense, atol=1e-9)
-        np.testing.assert_allclose(post.exits[b], change_off.sum(0), atol=1e-9)
-        np.testing.assert_allclose(post.entry[b, 1:n], change_off.sum((1, 2)), atol=1e-9)
-        assert np.all(post.occupancy[b, n:] == 0)
+        np.testing.assert_allclose(post.entry[b, :n], entry, atol=1e-9)
+        np.testing.assert_allclose(post.stays[b], stays, atol=1e-9)
+        np.testing.assert_allclose(post.exits[b], changes, atol=1e-9)
+        np.testing.assert_allclose(post.first[b], first, atol=1e-9)
+        assert np.all(post.occupancy[b, n:] == 0) and np.all(post.entry[b, n:] == 0)
 
 
 def test_sampled_paths_follow_the_exact_marginals_and_respect_the_minimum_duration():

@@ -18,7 +18,7 @@ Arrays are numpy, batched over sequences (B, ...), padded at the end: ``lengths[
     log_pi   (B, K)       log P(first regime)              log_a, log_1ma  (B, K)   log a_k, log (1 - a_k)
     log_B    (B, K, K)    log B[k, j] (diagonal -inf)      loglik  (B, T, K)        log p(y_t | regime k)
 
-Tested against the dense expanded chain of :mod:`tscdl_bayes.inference.hmm` in ``tests/inference/test_hsmm.py``.
+Tested against a brute-force enumeration of every regime path (a tiny case) in ``tests/inference/test_hsmm.py``.
 """
 
 from __future__ import annotations
