@@ -5,11 +5,11 @@ same commit, and say why in its message::
 
     make golden        # = TSCDL_REGEN_GOLDEN=1 python -m pytest tests/test_golden.py -q
 
-Clusters must match exactly, and frames too, except where the stored posterior is split about evenly between two
-neighbouring frames (its mean within 0.1 of their midpoint): there one draw decides the reported frame, and SVI's
-floating-point sums differ in the last bits between machines and thread counts (stop 26: a fresh machine moved
-``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.497 against 9.503, every other figure within 0.01). p_exists
-and the interval bounds within a small tolerance.
+Compared: the demos and clusters of every row exactly, the reported frame exactly, and p_exists and the interval
+(t_mean, t_lo, t_hi) within 0.02. One exception for the frame: a posterior that really is split between two
+adjacent frames, where one draw decides which of the two is reported, and SVI's floating-point sums, which differ
+in the last bits between machines and thread counts, may tip it (on 2026-12-21 a fresh machine moved
+``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.503 against the stored 9.497). See :func:`_split`.
 """
 
 from __future__ import annotations
@@ -39,6 +39,18 @@ def _transitions(model: str) -> pd.DataFrame:
     return transitions_table(result)
 
 
+def _split(got_frame: np.ndarray, want: pd.DataFrame) -> np.ndarray:
+    """Rows whose frame may differ from the stored one: the stored posterior is split between two adjacent frames,
+    i.e. its interval is at most one frame wide (``t_hi - t_lo <= 1``), its mean lies within 0.1 of the midpoint of
+    the two frames, and the new and stored frames are those two frames. A wide posterior (an activity model's
+    12-frame interval, say) has a well-defined reported frame however close its mean is to a midpoint."""
+    stored = want["frame"].to_numpy(int)
+    lo, hi = np.minimum(got_frame, stored), np.maximum(got_frame, stored)
+    t_mean, t_lo, t_hi = (want[c].to_numpy(float) for c in ("t_mean", "t_lo", "t_hi"))
+    return ((hi - lo == 1) & (t_hi - t_lo <= 1) & (lo >= t_lo) & (hi <= t_hi)
+            & (np.abs(t_mean - (lo + 0.5)) <= 0.1))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("model", MODELS)
 def test_transitions_match_the_stored_outputs(model):
@@ -53,9 +65,7 @@ def test_transitions_match_the_stored_outputs(model):
     assert got[["demo", "cluster"]].astype(str).values.tolist() == want[["demo", "cluster"]].astype(str).values.tolist()
     moved = got["frame"].to_numpy(int) != want["frame"].to_numpy(int)
     if "t_mean" in want:
-        lo, hi = np.minimum(got["frame"], want["frame"]), np.maximum(got["frame"], want["frame"])
-        split = (hi - lo == 1) & (np.abs(want["t_mean"] - (lo + 0.5)) <= 0.1)
-        moved &= ~split.to_numpy(bool)
+        moved &= ~_split(got["frame"].to_numpy(int), want)
     assert not moved.any(), f"frames differ: {got[moved].to_dict('records')} against {want[moved].to_dict('records')}"
     for col in ("p_exists", "t_mean", "t_lo", "t_hi"):
         if col in want:
@@ -67,3 +77,12 @@ def test_every_preset_has_stored_outputs():
     presets = sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "models").glob("*.toml"))
     missing = sorted(set(presets) - set(MODELS))
     assert not missing, f"run 'make golden' to store the outputs of {missing}"
+
+
+def test_only_a_posterior_split_between_two_adjacent_frames_may_move():
+    want = pd.DataFrame({"frame": [9, 24, 9], "t_mean": [9.497, 23.48, 9.62], "t_lo": [9, 17, 9],
+                         "t_hi": [10, 29, 10]})
+    # a one-frame interval with its mean at the midpoint: either frame; a 12-frame interval: no move allowed
+    assert _split(np.array([10, 23, 9]), want).tolist() == [True, False, False]
+    # 8 lies outside the stored [9, 10]; 9.62 is more than 0.1 from the midpoint
+    assert _split(np.array([8, 25, 10]), want).tolist() == [False, False, False]
