@@ -6,7 +6,10 @@
   folder or nothing; not the data or fit folder, nor hold them; empty unless ``force``). The run is written into a
   temporary folder beside OUT (``.OUT.tmp-<pid>-*``) and swapped in at the end: with Linux's
   ``renameat2(RENAME_EXCHANGE)`` in one atomic step, elsewhere by renaming the old folder away, the new one in, and
-  deleting the old. Jackknife checkpoints live beside OUT (``.OUT.checkpoints``) while the run is under way, so an
+  deleting the old. Without ``force`` the swap is one ``rename(2)``, which replaces a missing or empty OUT only: when
+  another run filled OUT after the check (two runs started at once), the rename fails, OUT keeps the other run's
+  output, this run's complete output is kept beside it (``OUT.<date>-<time>-<pid>``) and an OutputError says where.
+  Jackknife checkpoints live beside OUT (``.OUT.checkpoints``) while the run is under way, so an
   interrupted run resumes them, and move into ``OUT/checkpoints`` with the finished run.
 - Every file and folder gets the user's umask (``tempfile`` would create them ``0600``/``0700``).
 """
@@ -15,10 +18,12 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import errno
 import os
 import re
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -91,6 +96,33 @@ def _swap_in(new: Path, path: Path) -> None:
     os.rename(path, old)
     os.rename(new, path)
     shutil.rmtree(old)
+
+
+def _move_into_empty(new: Path, path: Path) -> bool:
+    """Rename the folder ``new`` to ``path`` if ``path`` is missing or an empty folder, in one atomic step
+    (``rename(2)`` replaces an empty folder only); False, with nothing moved, when ``path`` holds anything."""
+    for _ in range(2):
+        try:
+            os.rename(new, path)
+            return True
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+                raise
+            if not (path.is_dir() and not any(path.iterdir())):
+                return False
+            with contextlib.suppress(OSError):  # an empty folder a system will not rename over (Windows)
+                path.rmdir()
+    return False
+
+
+def _keep_beside(new: Path, path: Path) -> Path:
+    """Rename the folder ``new`` to a free visible name beside ``path``: ``NAME.<date>-<time>-<pid>``."""
+    stem = f"{path.name}.{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    for i in range(100):
+        kept = path.parent / (stem if i == 0 else f"{stem}-{i}")
+        if _move_into_empty(new, kept):
+            return kept
+    raise OSError(errno.EEXIST, "no free name beside the output folder", str(path))
 
 
 def _alive(pid: int) -> bool:
@@ -190,13 +222,22 @@ class OutputFolder:
             ckpt = self._checkpoints_path()
             if ckpt.is_dir() and not (tmp / "checkpoints").exists():
                 if self._checkpoint_dir is None:
-                    os.rename(ckpt, tmp / "checkpoints")
+                    with contextlib.suppress(FileNotFoundError):  # a run beside this one took them first
+                        os.rename(ckpt, tmp / "checkpoints")
                 else:  # kept until the outer folder is swapped in (its owner deletes it then)
                     shutil.copytree(ckpt, tmp / "checkpoints")
-            _swap_in(tmp, self.path)
+            if self.force:
+                _swap_in(tmp, self.path)
+                return
+            if _move_into_empty(tmp, self.path):
+                return
+            kept = _keep_beside(tmp, self.path)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        raise OutputError(self.path, f"was filled by another run while this one ran; this run's complete output "
+                                     f"is kept beside it, in {kept}",
+                          "compare the two, and pass --force to replace a folder on purpose")
 
 
 @contextlib.contextmanager

@@ -164,6 +164,34 @@ def test_another_run_is_refused_and_replaced_whole_with_force(run_out, tmp_path,
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".bayes.")]  # no temporary folder left
 
 
+def test_two_runs_into_one_empty_out_keep_both_results(tmp_path, monkeypatch, capsys):
+    """Two runs started at once into the same empty OUT both pass the check; the one that finishes first fills OUT,
+    the other (here: its swap comes after a whole second run) is refused, and its complete output is kept beside."""
+    import tscdl_bayes.report.outputs as outputs
+
+    out = tmp_path / "shared"
+    write_files = outputs._write_files
+    second = []
+
+    def then_another_run_finishes(*args, **kwargs):  # the first run's files are written, its swap comes next
+        summary = write_files(*args, **kwargs)
+        if not second:  # once: the second run goes through here too
+            second.append(None)
+            second[0] = main(["run", "--out", str(out), "--set", "pruning.rho=0.6"])
+        return summary
+
+    monkeypatch.setattr(outputs, "_write_files", then_another_run_finishes)
+    assert main(["run", "--out", str(out)]) == 2
+    assert second == [0]
+    line = _one_error_line(capsys, "run")
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("shared.")]
+    assert len(kept) == 1 and f"kept beside it, in {kept[0]}" in line and "--force" in line
+    assert json.loads((out / "summary.json").read_text())["settings"]["rho"] == 0.6  # the other run's, untouched
+    mine = json.loads((kept[0] / "summary.json").read_text())
+    assert mine["settings"]["rho"] != 0.6 and {p.name for p in kept[0].iterdir()} == set(mine["files"]) | {"synthetic"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["shared", kept[0].name])  # nothing temporary left
+
+
 def test_outputs_have_the_users_umask(run_out):
     import os
     import stat
