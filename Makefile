@@ -34,8 +34,12 @@ chromium:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1; } || \
 	  echo "chromium not installed (needs root and apt-get): the browser test will be skipped"
 
+# two processes, a test file at a time (its module fixtures are built once); files holding a slow test go first
+# (tests/conftest.py). PYTEST_ARGS="-n 0" runs it serially.
+PYTEST_ARGS ?= -n 2 --dist loadfile --no-loadscope-reorder
+
 test: $(STAMP) chromium
-	$(PY) -m pytest
+	$(PY) -m pytest $(PYTEST_ARGS)
 
 # regenerate tests/golden/*.csv after a change that alters results on purpose (commit them with the change)
 golden: $(STAMP)

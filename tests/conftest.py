@@ -44,3 +44,11 @@ def _seed_and_clean():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files that hold a ``slow`` test run first, each file's tests in their order. ``make test`` runs the suite
+    on two processes, a file at a time (``-n 2 --dist loadfile --no-loadscope-reorder``): started early, the long
+    files do not leave one process working alone at the end."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)
