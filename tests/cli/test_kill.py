@@ -99,7 +99,9 @@ def test_ctrl_c_at_any_moment_of_startup_exits_130_and_says_so(tmp_path):
         assert not out.exists()
         if proc.returncode == -signal.SIGINT and not text:
             continue  # the signal came before the interpreter ran any of our code (its default: die by SIGINT)
-        if proc.returncode == 1 and 'File "<frozen site>"' in text and "tscdl_bayes" not in text:
-            continue  # it came while the interpreter's site module read the .pth files: before any of our code
+        if proc.returncode == 1 and 'File "<frozen site>"' in text and f"{os.sep}tscdl_bayes{os.sep}" not in text:
+            # it came while the interpreter's site module read the .pth files (an editable install's finder,
+            # __editable___tscdl_bayes_*_finder.py, among them): before any of our code
+            continue
         assert proc.returncode == 130, (delay, proc.returncode, text[-500:])
         assert "Traceback" not in text and "interrupted" in text.splitlines()[-1], (delay, text[-500:])
