@@ -30,8 +30,8 @@ def noise_free():
 
 def test_every_true_transition_found_with_p_exists_over_half(noise_free):
     """Every true transition has a prediction with P(exists) > 0.5 within 3 frames, and F1 is at least the
-    published noise-free worst decile (0.80, README). Until stop 24 this asserted exactly 4 per demo and F1 >= 0.9;
-    a fresh environment at stop 24 (same code, same seed) gave a fit that splits each reach in two (6 per demo,
+    published noise-free worst decile (0.80, README). Until 2026-12-17 this asserted exactly 4 per demo and F1 >= 0.9;
+    a fresh environment then (same code, same seed) gave a fit that splits each reach in two (6 per demo,
     F1 0.80): the 400-step fit is not at its optimum (README, "the SVI step count is part of the estimator"), so
     float-level differences between machines move it, and one seed is a draw from the published distribution."""
     task, _, result = noise_free
@@ -39,7 +39,7 @@ def test_every_true_transition_found_with_p_exists_over_half(noise_free):
     scores = boundary_scores_many([task.truth[d] for d in task.demos.ids], [pred[d] for d in task.demos.ids], tol=3)
     assert scores.recall == 1.0, {d: (pred[d], task.truth[d]) for d in task.demos.ids}
     assert scores.f1 >= 0.8
-    assert all(len(pred[d]) <= 8 for d in task.demos.ids)  # not the over-segmentation of issue 9
+    assert all(len(pred[d]) <= 8 for d in task.demos.ids)  # at most twice the 4 true ones: not over-segmented
 
 
 def test_probabilities_and_intervals_are_well_formed(noise_free):
@@ -99,7 +99,10 @@ def test_intervals_are_calibrated_and_the_median_unbiased_on_a_held_out_seed():
 def test_cli_writes_posterior_nc_that_arviz_reads(tmp_path):
     az = pytest.importorskip("arviz")
     out = tmp_path / "out"
-    assert cli(["run", "--model", "bayes-dpgmm", "--out", str(out), "--draws", "40", "--synthetic-demos", "4"]) == 0
+    # the files and their format are what is tested here, not the fit: one short restart of each mixture
+    assert cli(["run", "--model", "bayes-dpgmm", "--out", str(out), "--draws", "40", "--synthetic-demos", "4",
+                "--set", "changepoints.restarts=1", "--set", "changepoints.num_steps=100",
+                "--set", "transitions.num_steps=100"]) == 0
     header = (out / "transitions.csv").read_text().splitlines()[0].split(",")
     assert header == ["demo", "frame", "cluster", "p_exists", "t_mean", "t_lo", "t_hi"]
     idata = az.from_netcdf(out / "posterior.nc")

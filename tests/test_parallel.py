@@ -101,12 +101,14 @@ def serial_restarts():
     return _restart_fits()
 
 
+@pytest.mark.slow
 def test_restarts_on_joblib_processes_equal_serial(serial_restarts):
     with parallel_backend(jobs=2):
         got = _restart_fits()
     _assert_same(got, serial_restarts)
 
 
+@pytest.mark.slow
 def test_restarts_on_a_dask_local_cluster_equal_serial(serial_restarts):
     """Two worker processes, and two threads of one process (Pyro's param store is per process: the restarts
     there take turns, and still give the serial result)."""
