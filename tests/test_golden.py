@@ -9,7 +9,10 @@ Compared: the demos and clusters of every row exactly, the reported frame exactl
 (t_mean, t_lo, t_hi) within 0.02. One exception for the frame: a posterior that really is split between two
 adjacent frames, where one draw decides which of the two is reported, and SVI's floating-point sums, which differ
 in the last bits between machines and thread counts, may tip it (on 2026-12-21 a fresh machine moved
-``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.503 against the stored 9.497). See :func:`_split`.
+``bayes-dpgmm``'s demo01 transition from 9 to 10, mean 9.503 against the stored 9.497). See :func:`_split`. Every
+stored ``bayes-dpgmm`` row is such a posterior by construction: with the centred window of 3, a draw's transition
+time is its change point c or c + 1 in equal shares (the straddle, ``transitions/stage.py``), so a change point the
+draws agree on gives the interval [c, c + 1] and a mean of c + 0.5. A wider posterior's frame must match.
 """
 
 from __future__ import annotations
