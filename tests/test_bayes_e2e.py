@@ -100,7 +100,10 @@ def test_intervals_are_calibrated_and_the_median_unbiased_on_a_held_out_seed():
 def test_cli_writes_posterior_nc_that_arviz_reads(tmp_path):
     az = pytest.importorskip("arviz")
     out = tmp_path / "out"
-    assert cli(["run", "--model", "bayes-dpgmm", "--out", str(out), "--draws", "40", "--synthetic-demos", "4"]) == 0
+    # the files and their format are what is tested here, not the fit: one short restart of each mixture
+    assert cli(["run", "--model", "bayes-dpgmm", "--out", str(out), "--draws", "40", "--synthetic-demos", "4",
+                "--set", "changepoints.restarts=1", "--set", "changepoints.num_steps=100",
+                "--set", "transitions.num_steps=100"]) == 0
     header = (out / "transitions.csv").read_text().splitlines()[0].split(",")
     assert header == ["demo", "frame", "cluster", "p_exists", "t_mean", "t_lo", "t_hi"]
     idata = az.from_netcdf(out / "posterior.nc")
