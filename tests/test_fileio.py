@@ -36,3 +36,20 @@ def test_an_empty_folder_is_taken_and_overwrite_replaces_a_filled_one(tmp_path):
         (tmp / "c.txt").write_text("c")
     assert sorted(p.name for p in out.iterdir()) == ["c.txt"]  # overwrite: the last one replaces OUT whole
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_ctrl_c_python_dropped_still_leaves_out_as_it_was(tmp_path):
+    """A KeyboardInterrupt raised inside an import's weakref callback is printed and dropped by Python; the Ctrl-C
+    the CLI's handler recorded still stops the swap, so OUT is left as it was."""
+    from tscdl_bayes.errors import clear_ctrl_c, note_ctrl_c
+    from tscdl_bayes.fileio import OutputFolder
+
+    out = tmp_path / "out"
+    note_ctrl_c()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with OutputFolder(out).staging() as tmp:
+                (tmp / "summary.json").write_text("{}")
+    finally:
+        clear_ctrl_c()
+    assert not out.exists() and list(tmp_path.iterdir()) == []

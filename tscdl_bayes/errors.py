@@ -10,11 +10,33 @@ for (the run goes on, and says so once).
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
-__all__ = ["InputError", "OptionError", "OutputError", "DomainWarning", "EXIT_INPUT"]
+__all__ = ["InputError", "OptionError", "OutputError", "DomainWarning", "EXIT_INPUT", "note_ctrl_c", "clear_ctrl_c",
+           "raise_if_interrupted"]
 
 EXIT_INPUT = 2
+
+#: set by the command line's Ctrl-C handler (``cli.main``). Python drops a KeyboardInterrupt raised inside some
+#: callbacks (one that lands in an import's weakref callback is printed as "Exception ignored" and the import goes
+#: on), so the code that makes a run's work visible (``fileio.OutputFolder``) asks :func:`raise_if_interrupted` first.
+_CTRL_C = threading.Event()
+
+
+def note_ctrl_c() -> None:
+    """Record that the user pressed Ctrl-C."""
+    _CTRL_C.set()
+
+
+def clear_ctrl_c() -> None:
+    _CTRL_C.clear()
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt when a Ctrl-C was recorded, even one whose own KeyboardInterrupt Python dropped."""
+    if _CTRL_C.is_set():
+        raise KeyboardInterrupt
 
 
 class InputError(ValueError):

@@ -27,7 +27,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from tscdl_bayes.errors import OutputError
+from tscdl_bayes.errors import OutputError, raise_if_interrupted
 
 __all__ = ["atomic_file", "atomic_path", "atomic_dir", "OutputFolder"]
 
@@ -226,6 +226,7 @@ class OutputFolder:
                         os.rename(ckpt, tmp / "checkpoints")
                 else:  # kept until the outer folder is swapped in (its owner deletes it then)
                     shutil.copytree(ckpt, tmp / "checkpoints")
+            raise_if_interrupted()  # a Ctrl-C that Python dropped still leaves OUT as it was
             if self.force:
                 _swap_in(tmp, self.path)
                 return

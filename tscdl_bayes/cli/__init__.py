@@ -11,8 +11,9 @@ import importlib
 import re
 import signal
 import sys
+import threading
 
-from tscdl_bayes.errors import EXIT_INPUT, InputError
+from tscdl_bayes.errors import EXIT_INPUT, InputError, clear_ctrl_c, note_ctrl_c
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -100,10 +101,23 @@ def _hold_ctrl_c() -> None:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
 
-def _deliver_ctrl_c() -> None:
-    """Let SIGINT through again; one that came while it was held is raised here, inside :func:`main`'s handler."""
+def _on_ctrl_c(signum, frame):
+    """SIGINT: record it (``errors.raise_if_interrupted`` sees it even where Python drops the exception), then raise
+    KeyboardInterrupt as Python's own handler does."""
+    note_ctrl_c()
+    raise KeyboardInterrupt
+
+
+def _deliver_ctrl_c():
+    """Let SIGINT through again, to :func:`_on_ctrl_c`; one that came while it was held is raised here, inside
+    :func:`main`'s handler. Returns the handler to restore (None off the main thread, where Python runs none)."""
+    clear_ctrl_c()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, _on_ctrl_c)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    return previous
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,8 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     previous = warnings.showwarning
     show = warnings.showwarning = _OneLineWarnings(args.command)
+    handler = None
     try:
-        _deliver_ctrl_c()
+        handler = _deliver_ctrl_c()
         code = args._main(args)
     except InputError as exc:
         print(f"tscdl {args.command}: error: {exc}", file=sys.stderr)
@@ -130,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         warnings.showwarning = previous
         show.summary()
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
     return int(code or 0)
 
 
