@@ -64,7 +64,7 @@ def _sensor_noise_scores(rest: float):
 def test_the_pause_regime_puts_the_dwell_frames_inside_the_intervals_under_sensor_noise():
     """The sensor-noise condition on a held-out seed: without the pause regime the dwell on a target is read as the
     next reach starting one frame early in nearly every draw, so the 90% intervals miss the labelled frame; with the
-    preset's pause they cover it (20 seeds: README "Measured figures"), at the same F1."""
+    preset's pause they cover it (20 seeds: docs/calibration.md), at the same F1."""
     f1_rest, cov_rest, width_rest, pit_rest = _sensor_noise_scores(1.0)
     f1_none, cov_none, _, pit_none = _sensor_noise_scores(0.0)
     assert f1_rest >= 0.95 and f1_none >= 0.95, (f1_rest, f1_none)

@@ -92,11 +92,12 @@ from tscdl_bayes.states import ColumnScaler, StateSpace, stack_windows, window_b
 __all__ = ["BayesDPGMM"]
 
 
-#: What a fit that stopped at ``num_steps`` means for this model (measured: README, "Measured figures"). On the
-#: synthetic task's tuning seeds a fit run to 1000 steps reaches a higher ELBO than the preset's 400 and segments
+#: What a fit that stopped at ``num_steps`` means for this model (measured: docs/models.md, "The SVI step count is a
+#: budget"). On the synthetic task's tuning seeds a fit run to 1000 steps reaches a higher ELBO than the preset's 400 and segments
 #: sensor-noise data worse (F1 0.98 -> 0.79, worst decile 0.96 -> 0.31): the step count is part of the estimator.
 _BUDGET_NOTE = ("for bayes-dpgmm the step count is a budget, not a settled fit: longer fits reach a higher ELBO but "
-                "segment noisy data worse (README, Measured figures); raise num_steps to check a fit, not by default")
+                "segment noisy data worse (docs/models.md, 'The SVI step count is a budget'); raise num_steps to check "
+                "a fit, not by default")
 
 
 class BayesDPGMM(ChangepointModel):
@@ -112,7 +113,7 @@ class BayesDPGMM(ChangepointModel):
     covariance, rank : ``lowrank`` with ``rank`` factors (default), ``diagonal`` or ``full``
     mean_scale, noise_scale, noise_sd, factor_scale, lkj : component priors (``ComponentPrior``), standardised units
     noise : ``component`` (default: sigma_k per component) or ``shared`` (one sigma for all components; its fit
-        settles where the default's keeps climbing, docs/measurements.md "bayes-dpgmm at its optimum") or
+        settles where the default's keeps climbing, docs/experiments.md "bayes-dpgmm at its optimum") or
         ``pooled`` (sigma_kj ~ LogNormal(log sigma_pool_j, pool_sd), sigma_pool ~ the noise prior: components'
         sds vary around a common level, so no component is much broader or tighter than the others)
     noise_floor : an sd added in quadrature to every component's residual sd (variance sigma^2 + noise_floor^2),

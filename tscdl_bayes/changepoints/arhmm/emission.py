@@ -34,7 +34,7 @@ def slds_emission(x_prev: torch.Tensor, A, b, sd, W=None, floor: float = 1e-3,
     Q_k = diag(sd_k^2 + floor^2) (+ W_k W_k'). Its ``log_prob(x_next.unsqueeze(-2))`` is the (..., D, T, K) table
     of emission log-likelihoods that DiscreteHMM and :mod:`tscdl_bayes.inference.hmm` consume. With ``df`` > 0 each
     coordinate's noise is Student-t with ``df`` degrees of freedom and scale sqrt(Q_k) instead (diagonal Q only):
-    an outlying step costs log-polynomially, not quadratically (README: it did not stop the AR-HMM from giving an
+    an outlying step costs log-polynomially, not quadratically (docs/experiments.md: it did not stop the AR-HMM from giving an
     isolated spike a short regime of its own, since a spike corrupts two consecutive steps).
     """
     D, T, d = x_prev.shape

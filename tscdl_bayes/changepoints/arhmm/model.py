@@ -85,7 +85,7 @@ class ARHMM(ARHMMFit, ARHMMExport, ChangepointModel):
         ``kappa``); AR-HMM only
     emission_df : 0 (default): Gaussian step noise. nu > 0: Student-t noise with nu degrees of freedom per
         coordinate (diagonal noise only; AR-HMM only), heavier-tailed steps. Neither option reduced the
-        over-segmentation of real recordings (README, "Real recorded signals")
+        over-segmentation of real recordings (docs/benchmarks.md, "Real recorded signals")
     substates : M, the sub-states of every regime (``arhmm/substates.py``): each regime is a small AR-HMM of its own
         (M dynamics, an M x M transition matrix, an entry law), regimes switch rarely (the sticky prior above), and
         the K·M pairs form one chain, still summed out exactly; transitions are regime switches only. 1 (default):
