@@ -37,7 +37,7 @@ from tscdl_bayes.inference.partition import (
     counted_sample,
     partition_posterior,
 )
-from tscdl_bayes.params import Float, Int
+from tscdl_bayes.params import Float, Int, inherit_keywords
 from tscdl_bayes.states import StateSpace
 
 __all__ = ["SharedSteps"]
@@ -63,32 +63,9 @@ class SharedSteps(ContextSegments):
 
     param_specs = {"max_steps": Int(lo=0), "balance": Float(ge=0)}  # beside ContextSegments' ones
 
-    def __init__(
-        self,
-        *,
-        context: int = 0,
-        min_duration: int = 0,
-        variance: float = 0.99,
-        power: float = 0.0,
-        min_widths: float = 3.0,
-        n_rates: int = 8,
-        block: int = 0,
-        between_floor: float = 0.05,
-        prune: float = 1e-12,
-        duration_shape: float = 0.0,
-        max_steps: int = 0,
-        balance: float = 0.0,
-        drift: float = 0.0,
-        frame_shrinkage: float = 0.05,
-        frame_power: float = 0.0,
-        progress: bool | None = None,
-        random_state: int | None = 0,
-    ):
-        super().__init__(
-            context=context, min_duration=min_duration, variance=variance, power=power, min_widths=min_widths, n_rates=n_rates, block=block, between_floor=between_floor,
-            prune=prune, duration_shape=duration_shape, drift=drift, frame_shrinkage=frame_shrinkage,
-            frame_power=frame_power, progress=progress, random_state=random_state,
-        )
+    @inherit_keywords(ContextSegments)
+    def __init__(self, *, max_steps: int = 0, balance: float = 0.0, **inherited):
+        super().__init__(**inherited)
         self.max_steps = max_steps
         self.balance = balance
 
