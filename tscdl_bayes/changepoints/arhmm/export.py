@@ -130,17 +130,23 @@ class ARHMMExport:
         draws = self._draw_globals(S, rng)  # first, as in global_draws: draw s of the export is the one behind path s
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         steps = Steps.of(space, torch.float64)
-        K = self.n_regimes
         post = regime_posterior(draws, self._mean_globals(), steps, self._loglik, gen, chain=self._chain,
                                 substates=self._M)
-        smoothed, stay, paths_t, best = post.smoothed, post.stay, post.paths, post.viterbi
-        loglik = post.log_likelihood * S  # summed over draws, as the diagnostics below divide by S
+        # the log-likelihood summed over draws, as _as_posterior divides by S
+        return self._as_posterior(steps.lengths, post.smoothed, post.stay, post.paths, post.viterbi,
+                                  post.log_likelihood * S, S)
+
+    def _as_posterior(self, lengths, smoothed: torch.Tensor, stay: torch.Tensor, paths: torch.Tensor,
+                      viterbi: torch.Tensor, loglik: torch.Tensor, S: int) -> RegimePosterior:
+        """The per-demo RegimePosterior of a regime chain's summaries over ``S`` draws (this model's and the SLDS's):
+        ``smoothed`` (D, Tm, K) and ``stay`` (D, Tm - 1) averaged over draws, ``paths`` (S, D, Tm), the MAP path
+        ``viterbi`` (D, Tm) and ``loglik`` (D) summed over draws."""
         frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
-        for i, n in enumerate(steps.lengths):
+        for i, n in enumerate(lengths):
             frames.append(np.arange(1, n + 1))
-            out_paths.append(paths_t[:, i, :n].numpy())
+            out_paths.append(paths[:, i, :n].numpy())
             p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
-            map_path.append(best[i, :n].numpy())
+            map_path.append(viterbi[i, :n].numpy())
             marginals.append(smoothed[i, :n].numpy())
         diagnostics = {
             "model": self.name,
@@ -148,12 +154,5 @@ class ARHMMExport:
             "n_draws": S,
             "regimes_used_map": int(len(np.unique(np.concatenate(map_path)))),
         }
-        return RegimePosterior(
-            frames=frames,
-            paths=out_paths,
-            p_transition=p_trans,
-            map_path=map_path,
-            n_regimes=K,
-            marginals=marginals,
-            diagnostics=diagnostics,
-        )
+        return RegimePosterior(frames=frames, paths=out_paths, p_transition=p_trans, map_path=map_path,
+                               n_regimes=self.n_regimes, marginals=marginals, diagnostics=diagnostics)

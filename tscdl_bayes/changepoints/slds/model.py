@@ -373,25 +373,4 @@ class SLDS(ARHMM):
             best = hmm_viterbi(init[0], trans[0], ll[0], steps.mask)
         if not bool(torch.isfinite(smoothed).all()):
             raise FloatingPointError("the SLDS regime posterior has NaN/inf entries; refit with other settings")
-        frames, out_paths, p_trans, map_path, marginals = [], [], [], [], []
-        for i, n in enumerate(steps.lengths):
-            frames.append(np.arange(1, n + 1))
-            out_paths.append(paths_t[:, i, :n].numpy())
-            p_trans.append((1.0 - stay[i, : n - 1]).clamp(0.0, 1.0).numpy())
-            map_path.append(best.path[i, :n].numpy())
-            marginals.append(smoothed[i, :n].numpy())
-        diagnostics = {
-            "model": self.name,
-            "log_likelihood": (loglik / S).numpy(),
-            "n_draws": S,
-            "regimes_used_map": int(len(np.unique(np.concatenate(map_path)))),
-        }
-        return RegimePosterior(
-            frames=frames,
-            paths=out_paths,
-            p_transition=p_trans,
-            map_path=map_path,
-            n_regimes=K,
-            marginals=marginals,
-            diagnostics=diagnostics,
-        )
+        return self._as_posterior(steps.lengths, smoothed, stay, paths_t, best.path, loglik, S)
