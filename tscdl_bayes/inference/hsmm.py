@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["HSMMPosterior", "hsmm_smoother", "hsmm_sample", "hsmm_counts", "expanded_dense"]
+__all__ = ["HSMMPosterior", "hsmm_smoother", "hsmm_sample", "hsmm_counts"]
 
 _NEG = -np.inf
 
@@ -193,20 +193,3 @@ def _draw(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     u = rng.random(len(p))[:, None]
     return np.minimum((np.cumsum(p, axis=1) < u).sum(axis=1), p.shape[1] - 1)
 
-
-def expanded_dense(log_pi, log_a, log_1ma, log_B, D: int):
-    """The expanded chain as a dense (K D)-state HMM: (initial logits (K D,), transition logits (K D, K D)), for tests
-    against :mod:`tscdl_bayes.inference.hmm`. Unbatched inputs: (K,), (K,), (K,), (K, K)."""
-    K = len(log_pi)
-    S = K * D
-    init = np.full(S, _NEG)
-    init[np.arange(K) * D] = log_pi
-    trans = np.full((S, S), _NEG)
-    for k in range(K):
-        for c in range(D - 1):
-            trans[k * D + c, k * D + c + 1] = 0.0
-        trans[k * D + D - 1, k * D + D - 1] = log_a[k]
-        for j in range(K):
-            if j != k:
-                trans[k * D + D - 1, j * D] = np.logaddexp(trans[k * D + D - 1, j * D], log_1ma[k] + log_B[k, j])
-    return init, trans
