@@ -47,6 +47,7 @@ __all__ = [
     "is_demo_folder",
     "read_kinematics_csv",
     "read_features",
+    "truth_csv_text",
     "DEMOS_CSV_COLUMNS",
     "DEFAULT_RATE_HZ",
 ]
@@ -382,6 +383,15 @@ def _write_extra(root: Path, relative: str, text: str) -> None:
                          "choose another name")
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(text, encoding="utf-8")
+
+
+def truth_csv_text(truth: dict) -> str:
+    """A synthetic task's true transitions (demo id -> 0-based frames) as ``truth.csv`` text: columns
+    ``demo,frame``, frames 1-based as everywhere a user reads them."""
+    lines = ["demo,frame"]
+    for demo_id, frames in truth.items():
+        lines.extend(f"{demo_id},{int(f) + 1}" for f in frames)
+    return "\n".join(lines) + "\n"
 
 
 def write_demo_folder(

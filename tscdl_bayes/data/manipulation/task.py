@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from tscdl_bayes.data.demo import Demonstration, DemoSet
+from tscdl_bayes.data.folder import truth_csv_text
 from tscdl_bayes.data.manipulation.script import (
     PHASES,
     SKILLS,
@@ -84,10 +85,7 @@ class ManipulationTask:
 
     def truth_csv(self) -> str:
         """The true transitions as CSV text, columns ``demo,frame`` with 1-based frames."""
-        lines = ["demo,frame"]
-        for demo_id, frames in self.truth.items():
-            lines.extend(f"{demo_id},{int(f) + 1}" for f in frames)
-        return "\n".join(lines) + "\n"
+        return truth_csv_text(self.truth)
 
     def synth_json(self) -> str:
         """The settings and each demo's draws as JSON text (what ``synth.json`` holds)."""
